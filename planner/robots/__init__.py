@@ -1,0 +1,62 @@
+"""Robot registry: robots are chosen by name, never by file path.
+
+Each entry gives the joint names, position bounds (rad) and effort limits (N m) that a
+request falls back on when it omits them. The kinematic and dynamic models (Pinocchio)
+are loaded lazily by :func:`load_model` so that planning without dynamics never needs them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RobotInfo:
+    name: str
+    joint_names: tuple[str, ...]
+    lower: np.ndarray  # rad
+    upper: np.ndarray  # rad
+    effort: np.ndarray  # N m
+    description: str = ""
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.joint_names)
+
+
+def _deg(values) -> np.ndarray:
+    return np.deg2rad(np.asarray(values, dtype=float))
+
+
+# PUMA 600, report Appendix D: joint ranges of Table D.1, torque limits of Table 2.
+PUMA600 = RobotInfo(
+    name="puma600",
+    joint_names=tuple(f"joint{i}" for i in range(1, 7)),
+    lower=_deg([-160, -225, -45, -110, -100, -266]),
+    upper=_deg([160, 45, 225, 170, 100, 266]),
+    effort=np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3]),
+    description="Unimation PUMA 600, data of Zalzala & Morris (1988), Appendix D",
+)
+
+_REGISTRY: dict[str, RobotInfo] = {PUMA600.name: PUMA600}
+
+
+def robot_names() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def get_robot(name: str) -> RobotInfo:
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        from ..errors import InvalidProblem
+
+        raise InvalidProblem(
+            f"unknown robot {name!r}; known robots: {', '.join(robot_names())}", field="robot"
+        ) from None
+
+
+def register(info: RobotInfo) -> None:
+    _REGISTRY[info.name] = info
