@@ -42,12 +42,20 @@ PUMA600 = RobotInfo(
 
 _REGISTRY: dict[str, RobotInfo] = {PUMA600.name: PUMA600}
 
+# Arms of the example-robot-data package: their RobotInfo is read from the model's URDF on
+# first use (planner.robots.model.robot_info_from_model), so listing them needs no Pinocchio.
+_LAZY = ("panda", "ur5")
+
 
 def robot_names() -> list[str]:
-    return sorted(_REGISTRY)
+    return sorted(set(_REGISTRY) | set(_LAZY))
 
 
 def get_robot(name: str) -> RobotInfo:
+    if name not in _REGISTRY and name in _LAZY:
+        from .model import robot_info_from_model
+
+        _REGISTRY[name] = robot_info_from_model(name)
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -60,3 +68,13 @@ def get_robot(name: str) -> RobotInfo:
 
 def register(info: RobotInfo) -> None:
     _REGISTRY[info.name] = info
+
+
+def load_model(name: str, payload: bool = False):
+    """Pinocchio model of robot ``name``; see :func:`planner.robots.model.load_model`.
+
+    Imported on call, so that ``import planner.robots`` never needs Pinocchio.
+    """
+    from .model import load_model as _load_model
+
+    return _load_model(name, payload)

@@ -1,0 +1,123 @@
+"""Section III.4: time compensation, and the connections that carry it.
+
+Constrained mode (III.4.1, the default): every stretch between two consecutive via-points
+takes the same time S_k for all joints, so the end-effector really passes the Cartesian
+via-poses. A joint's stretch is the rest of pair k after its via-point, the connection,
+and the part of pair k+1 before its via-point; only the connection absorbs added time
+(eq. 31 equalises quadratics; what must be equal is the stretch). S_k starts at the slowest
+joint's minimum and grows past any duration some joint's connection cannot take (the
+feasible durations of a connection can have a gap, see planner.connection).
+
+Unconstrained mode (III.4.2): only the totals are equal. A faster joint's extra time is
+spread over its connections in proportion to their minimum durations (the report's eq. 35
+splits by h_diff, which has no meaning once the quadratic is replaced); what cannot be
+placed on a connection (gaps) is spent at rest on the final via-point.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .connection import Connection, min_time, next_feasible, position_range, profile
+from .pairs import PairSet
+
+
+@dataclass
+class Timing:
+    conn_durations: np.ndarray  # (n-1, N)
+    via_times: np.ndarray  # (N, n)
+    dwell: np.ndarray  # (N,) rest at the end (unconstrained mode only)
+    total_time: float
+    own_totals: np.ndarray  # (N,) each joint's own minimum with these pairs
+
+
+def _shortest(pairs: PairSet, vlim, alim):
+    return min_time(pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:], vlim, alim)
+
+
+def _ends(pairs: PairSet, k: int, j: int):
+    return pairs.p_end[k, j], pairs.v_end[k, j], pairs.p_start[k + 1, j], pairs.v_start[k + 1, j]
+
+
+def constrained(pairs: PairSet, vlim, alim) -> Timing:
+    n, N = pairs.dA.shape
+    before, after = pairs.before_via(), pairs.after_via()
+    cmin = _shortest(pairs, vlim, alim)
+    conn = np.zeros((n - 1, N))
+    S = np.zeros(n - 1)
+    for k in range(n - 1):
+        fixed = after[k] + before[k + 1]
+        s = float(np.max(fixed + cmin[k]))
+        for _ in range(10 * N + 10):
+            moved = False
+            for j in range(N):
+                want = s - fixed[j]
+                got = next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j])
+                if got > want * (1 + 1e-12) + 1e-15:
+                    s += got - want
+                    moved = True
+            if not moved:
+                break
+        S[k] = s
+        conn[k] = np.maximum(s - fixed, cmin[k])
+    via = np.concatenate([[0.0], np.cumsum(S)])
+    own = pairs.duration.sum(0) + cmin.sum(0)
+    return Timing(conn, np.tile(via, (N, 1)), np.zeros(N), float(via[-1]), own)
+
+
+def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
+    n, N = pairs.dA.shape
+    before, after = pairs.before_via(), pairs.after_via()
+    cmin = _shortest(pairs, vlim, alim)
+    own = pairs.duration.sum(0) + cmin.sum(0)
+    T = float(own.max())
+    conn = cmin.copy()
+    dwell = np.zeros(N)
+    for j in range(N):
+        extra = T - own[j]
+        if extra <= 0 or n < 2:
+            continue
+        w = cmin[:, j] / cmin[:, j].sum() if cmin[:, j].sum() > 0 else np.full(n - 1, 1.0 / (n - 1))
+        left = extra
+        for k in np.argsort(-w):
+            want = cmin[k, j] + min(left, w[k] * extra)
+            got = next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j])
+            if got - cmin[k, j] <= left * (1 + 1e-12):
+                conn[k, j] = got
+                left -= got - cmin[k, j]
+        if left > 1e-12 * T:
+            for k in range(n - 1):
+                want = conn[k, j] + left
+                if next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j]) <= want * (1 + 1e-12):
+                    conn[k, j] = want
+                    left = 0.0
+                    break
+        dwell[j] = left if left > 1e-9 * max(T, 1.0) else 0.0
+    seg = np.vstack([after[:-1] + conn + before[1:]])  # (n-1, N) per-joint stretch times
+    via = np.concatenate([np.zeros((1, N)), np.cumsum(seg, axis=0)]).T
+    return Timing(conn, via, dwell, T, own)
+
+
+def synchronise(pairs: PairSet, vlim, alim, mode: str) -> Timing:
+    return constrained(pairs, vlim, alim) if mode == "constrained" else unconstrained(pairs, vlim, alim)
+
+
+def build_connections(pairs: PairSet, timing: Timing, vlim, alim) -> list[list[Connection]]:
+    """The connection profiles, [k][j]."""
+    n, N = pairs.dA.shape
+    return [[profile(timing.conn_durations[k, j], *_ends(pairs, k, j), vlim[j], alim[j]) for j in range(N)]
+            for k in range(n - 1)]
+
+
+def out_of_bounds(conns: list[list[Connection]], lower, upper) -> list[tuple[int, int]]:
+    """(stretch, joint) of every connection that leaves the position bounds."""
+    bad = []
+    for k, row in enumerate(conns):
+        for j, c in enumerate(row):
+            lo, hi = position_range(c)
+            tol = 1e-12 * (1.0 + abs(upper[j] - lower[j]))
+            if lo < lower[j] - tol or hi > upper[j] + tol:
+                bad.append((k, j))
+    return bad

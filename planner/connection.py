@@ -1,0 +1,177 @@
+"""Connections between two-cubic pairs: the replacement of sections III.4-III.5.
+
+The report joins consecutive pairs with a quadratic of duration |dv|/a_lim (eq. 29) and,
+when that duration differs from the one exact quadratic h* = 2 (theta_b - theta_a) /
+(v_a + v_b) (eq. 32), approximates it by the spline of Appendix C, which is wrong as printed
+(see docs/ALGORITHM.md, "Connections"). What the step must achieve is the double-integrator
+two-point problem: from (theta_a, v_a) to (theta_b, v_b), position and velocity continuous,
+|v| <= V and |a| <= A everywhere, in a given duration T or as fast as possible.
+
+Every connection here is a *ramp-coast-ramp* profile: constant acceleration +-A from v_a to
+a coast velocity v_c, coast at v_c, constant acceleration +-A to v_b (pieces of zero length
+dropped). Its displacement as a function of v_c,
+
+    D(v_c) = v_c T - [(v_c - v_a)|v_c - v_a| + (v_c - v_b)|v_c - v_b|] / (2A),
+
+is non-decreasing (dD/dv_c is the coast time), and its extremes are the largest and the
+smallest displacement reachable in time T, Dmax(T) and Dmin(T). Dmax is convex in T and
+Dmin concave, so the set of feasible durations is at most two intervals: [T_min, T_1] and
+[T_2, inf). When T equals h* and |v_b - v_a| / T <= A the report's single quadratic is used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+_EPS = 1e-12
+
+
+def _dmax(T, va, vb, V, A):
+    """Largest displacement from velocity va to vb in time T (T >= |vb - va| / A)."""
+    vp = 0.5 * (A * T + va + vb)
+    Tcap = (2.0 * V - va - vb) / A
+    quad = (2.0 * vp * vp - va * va - vb * vb) / (2.0 * A)
+    lin = (2.0 * V * V - va * va - vb * vb) / (2.0 * A) + V * (T - Tcap)
+    return np.where(vp <= V, quad, lin)
+
+
+def _dmin(T, va, vb, V, A):
+    return -_dmax(T, -va, -vb, V, A)
+
+
+def min_time(pa, va, pb, vb, V, A):
+    """Shortest duration of a connection (closed form, vectorised over all arguments).
+
+    If D = pb - pa lies above the displacement D0 of the single ramp from va to vb, the
+    fastest profile accelerates to a peak (capped at V) and decelerates; below, the mirror.
+    """
+    pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (pa, va, pb, vb, V, A)))
+    D = pb - pa
+    T0 = np.abs(vb - va) / A
+    D0 = 0.5 * (va + vb) * T0
+    up = D >= D0
+    s = np.where(up, 1.0, -1.0)
+    d, ua, ub = s * D, s * va, s * vb
+    W = np.maximum((2.0 * A * d + ua * ua + ub * ub) / 2.0, 0.0)
+    vp = np.sqrt(W)
+    t_peak = (2.0 * vp - ua - ub) / A
+    t_cap = (2.0 * V - ua - ub) / A + (d - (2.0 * V * V - ua * ua - ub * ub) / (2.0 * A)) / V
+    T = np.where(vp <= V, t_peak, t_cap)
+    return np.maximum(T, T0)
+
+
+def _roots_dmax(D, va, vb, V, A):
+    """Durations T >= T0 at which Dmax(T; va, vb) = D (scalar)."""
+    out = []
+    W = (2.0 * A * D + va * va + vb * vb) / 2.0
+    lo = max(va, vb)
+    if W >= 0:
+        for vp in (np.sqrt(W), -np.sqrt(W)):
+            if lo - 1e-12 <= vp <= V + 1e-12:
+                out.append((2.0 * vp - va - vb) / A)
+    Tcap = (2.0 * V - va - vb) / A
+    Dcap = (2.0 * V * V - va * va - vb * vb) / (2.0 * A)
+    Tl = Tcap + (D - Dcap) / V
+    if Tl >= Tcap:
+        out.append(Tl)
+    return out
+
+
+def is_feasible(T, pa, va, pb, vb, V, A, rtol=1e-9):
+    """Whether a connection of duration exactly T exists (vectorised)."""
+    T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
+    D = pb - pa
+    scale = rtol * (np.abs(D) + V * np.maximum(T, 0.0) + 1e-300) + 1e-13
+    ok = T >= np.abs(vb - va) / A - rtol * np.maximum(T, 1e-300) - 1e-15
+    Tc = np.maximum(T, np.abs(vb - va) / A)
+    return ok & (_dmin(Tc, va, vb, V, A) <= D + scale) & (D <= _dmax(Tc, va, vb, V, A) + scale)
+
+
+def next_feasible(T, pa, va, pb, vb, V, A) -> float:
+    """The smallest feasible duration >= T (scalar). Feasible durations form at most two
+    intervals whose left ends are roots of Dmax(T) = D or Dmin(T) = D."""
+    T = float(T)
+    tmin = float(min_time(pa, va, pb, vb, V, A))
+    T = max(T, tmin)
+    if is_feasible(T, pa, va, pb, vb, V, A):
+        return T
+    D = pb - pa
+    cands = _roots_dmax(D, va, vb, V, A) + _roots_dmax(-D, -va, -vb, V, A)
+    for c in sorted(c for c in cands if c > T):
+        if is_feasible(c, pa, va, pb, vb, V, A):
+            return float(c)
+    # Unreachable in exact arithmetic (both bounds are eventually met); guard anyway.
+    raise ArithmeticError("no feasible connection duration found")
+
+
+@dataclass
+class Connection:
+    """A connection as pieces: durations (P,) and local coefficients (P, 4)."""
+
+    durations: np.ndarray
+    coeffs: np.ndarray
+    kind: str  # "quadratic" (the report's exact fit) or "ramp" (ramp-coast-ramp)
+
+
+def _disp(vc, T, va, vb, A):
+    return vc * T - ((vc - va) * abs(vc - va) + (vc - vb) * abs(vc - vb)) / (2.0 * A)
+
+
+def profile(T, pa, va, pb, vb, V, A) -> Connection:
+    """The connection of duration T from (pa, va) to (pb, vb); T must be feasible."""
+    T = float(T)
+    D = pb - pa
+    if T <= 0.0:
+        return Connection(np.zeros(0), np.zeros((0, 4)), "ramp")
+    # The report's quadratic (eq. 32 / Appendix B) when it fits exactly.
+    if abs(va + vb) > 0 and abs(T - 2.0 * D / (va + vb)) <= 1e-12 * T and abs(vb - va) <= A * T * (1 + 1e-12):
+        acc = (vb - va) / T
+        return Connection(np.array([T]), np.array([[pa, va, acc / 2.0, 0.0]]), "quadratic")
+    lo = max(-V, 0.5 * (va + vb - A * T))
+    hi = min(V, 0.5 * (va + vb + A * T))
+    if hi < lo:  # T shorter than the velocity change needs (rounding only)
+        lo = hi = min(max(0.5 * (va + vb), -V), V)
+    f = lambda vc: _disp(vc, T, va, vb, A) - D  # noqa: E731
+    flo, fhi = f(lo), f(hi)
+    if flo >= 0:
+        vc = lo
+    elif fhi <= 0:
+        vc = hi
+    else:
+        vc = brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+    t1 = abs(vc - va) / A
+    t3 = abs(vb - vc) / A
+    t2 = max(T - t1 - t3, 0.0)
+    if t1 + t3 > T:  # rounding: shrink the ramps to fit
+        s = T / (t1 + t3)
+        t1, t3 = t1 * s, t3 * s
+    a1 = np.sign(vc - va) * A
+    a3 = np.sign(vb - vc) * A
+    durs, cfs = [], []
+    p, v = pa, va
+    for dur, acc in ((t1, a1), (t2, 0.0), (t3, a3)):
+        if dur <= 0.0:
+            continue
+        durs.append(dur)
+        cfs.append([p, v, acc / 2.0, 0.0])
+        p = p + v * dur + 0.5 * acc * dur * dur
+        v = v + acc * dur
+    if not durs:
+        durs, cfs = [T], [[pa, va, 0.0, 0.0]]
+    return Connection(np.array(durs), np.array(cfs), "ramp")
+
+
+def position_range(conn: Connection) -> tuple[float, float]:
+    """Exact smallest and largest position reached by a connection."""
+    lo, hi = np.inf, -np.inf
+    for d, c in zip(conn.durations, conn.coeffs):
+        vals = [c[0], c[0] + c[1] * d + c[2] * d * d]
+        if c[2] != 0.0:
+            ts = -c[1] / (2.0 * c[2])
+            if 0.0 < ts < d:
+                vals.append(c[0] + c[1] * ts + c[2] * ts * ts)
+        lo, hi = min(lo, *vals), max(hi, *vals)
+    return lo, hi

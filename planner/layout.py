@@ -1,0 +1,138 @@
+"""Section III.1: the cubic-quadratic layout and the C2 cubic spline of Appendix A.
+
+The n via-points are expanded to m = 3n knots (eqs. 9-13): interior original intervals are
+split in three equal sub-intervals, the first and the last in four. Sub-intervals then follow
+the pattern C C Q C C Q ... C C: each via-point is the middle knot of a two-cubic *pair*
+(the first and last via-points are the outer ends of the first and last pair) and each
+stretch between two via-points holds exactly one quadratic.
+
+With n = 2 the single interval is both the first and the last one; it is split in five
+(C C Q C C), which keeps m = 3n (see docs/ALGORITHM.md, "Layout for n = 2").
+
+Knot indices (0-based): via-point k sits at knot ``via_knot(k)``; pair k is made of the
+sub-intervals 3k and 3k+1 (knots 3k .. 3k+2), the quadratic after it is sub-interval 3k+2.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+
+def via_knot(k: np.ndarray | int, n: int):
+    """Knot index of via-point k (0-based) in the m = 3n layout."""
+    k = np.asarray(k)
+    return np.where(k == 0, 0, np.where(k == n - 1, 3 * n - 1, 3 * k + 1))
+
+
+def subdivision(n: int) -> list[int]:
+    """Number of sub-intervals each original interval is split into (eqs. 10-13)."""
+    if n < 2:
+        raise ValueError("the layout needs at least two via-points")
+    if n == 2:
+        return [5]
+    return [4] + [3] * (n - 3) + [4]
+
+
+def knot_times(intervals: np.ndarray) -> np.ndarray:
+    """Times of the m = 3n knots for the original intervals h_i (eqs. 12-13)."""
+    intervals = np.asarray(intervals, dtype=float)
+    parts = subdivision(len(intervals) + 1)
+    steps = np.concatenate([np.full(p, h / p) for p, h in zip(parts, intervals)])
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def knot_positions(via: np.ndarray) -> np.ndarray:
+    """Positions of the m knots, equally spaced along each original interval (eqs. 10-11).
+
+    ``via`` is (n, N); the result is (m, N). Knots 1 and m-2 are placeholders: the spline
+    of Appendix A treats them as free (eqs. A.10-A.11).
+    """
+    via = np.asarray(via, dtype=float)
+    parts = subdivision(via.shape[0])
+    rows = [via[:1]]
+    for i, p in enumerate(parts):
+        frac = (np.arange(1, p + 1) / p)[:, None]
+        rows.append(via[i] + frac * (via[i + 1] - via[i]))
+    return np.vstack(rows)
+
+
+class ClampedSpline:
+    """The C2 cubic spline of Appendix A through knots at fixed times, with preset
+    velocity and acceleration at both ends, for many joints (columns) at once.
+
+    The accelerations M_1..M_{m-2} at the interior knots solve the tridiagonal system
+    (A.8); the second and the second-to-last knot positions are free and follow from
+    (A.10) and (A.11), which keeps the system tridiagonal once substituted. The matrix
+    depends on the knot times only, so it is built once and reused for every right-hand
+    side (the search refits the spline many times with shifted knots).
+    """
+
+    def __init__(self, times: np.ndarray):
+        t = np.asarray(times, dtype=float)
+        h = np.diff(t)
+        if len(t) < 6 or np.any(h <= 0) or not np.all(np.isfinite(h)):
+            raise ValueError("knot times must be increasing, with at least 6 knots")
+        self.t, self.h = t, h
+        m = len(t)
+        self.m = m
+        u = m - 2  # unknowns M_1 .. M_{m-2}
+        sub = np.zeros(u)  # coefficient of M_{i-1} in row i
+        diag = np.zeros(u)
+        sup = np.zeros(u)  # coefficient of M_{i+1} in row i
+        for r in range(u):
+            i = r + 1
+            sub[r] = h[i - 1]
+            diag[r] = 2.0 * (h[i - 1] + h[i])
+            sup[r] = h[i]
+        # Free knot 1: theta_1 = c1 + beta1 * M_1 (A.10); it appears in rows i = 1 and 2.
+        b1 = h[0] ** 2 / 6.0
+        diag[0] -= -6.0 * (1.0 / h[1] + 1.0 / h[0]) * b1
+        if u > 1:
+            sub[1] -= 6.0 / h[1] * b1
+        # Free knot m-2: theta_{m-2} = c2 + beta2 * M_{m-2} (A.11); rows m-3 and m-2.
+        b2 = h[-1] ** 2 / 6.0
+        diag[u - 1] -= -6.0 * (1.0 / h[-1] + 1.0 / h[-2]) * b2
+        if u > 1:
+            sup[u - 2] -= 6.0 / h[-2] * b2
+        ab = np.zeros((3, u))
+        ab[0, 1:] = sup[:-1]
+        ab[1] = diag
+        ab[2, :-1] = sub[1:]
+        self._ab = ab
+        self._b1, self._b2 = b1, b2
+
+    def fit(self, theta: np.ndarray, v0=0.0, a0=0.0, v1=0.0, a1=0.0):
+        """Fit the spline to knot positions ``theta`` (m, K) (rows 1 and m-2 ignored).
+
+        Returns ``(positions, coeffs)``: the knot positions with the free ones filled in,
+        (m, K), and per sub-interval the local cubic coefficients (m-1, K, 4) such that
+        theta(t) = c0 + c1 s + c2 s^2 + c3 s^3 with s = t - t_i.
+        """
+        th = np.array(theta, dtype=float, copy=True)
+        if th.ndim == 1:
+            th = th[:, None]
+        h = self.h
+        m = self.m
+        K = th.shape[1]
+        v0, a0, v1, a1 = (np.broadcast_to(np.asarray(x, float), (K,)) for x in (v0, a0, v1, a1))
+        c1 = th[0] + h[0] * v0 + h[0] ** 2 / 3.0 * a0
+        c2 = th[-1] - h[-1] * v1 + h[-1] ** 2 / 3.0 * a1
+        th[1] = c1
+        th[m - 2] = c2
+        slope = np.diff(th, axis=0) / h[:, None]
+        rhs = 6.0 * (slope[1:] - slope[:-1])  # rows i = 1..m-2
+        rhs[0] -= h[0] * a0
+        rhs[-1] -= h[-1] * a1
+        M = np.empty((m, K))
+        M[0], M[-1] = a0, a1
+        M[1:-1] = solve_banded((1, 1), self._ab, rhs)
+        th[1] = c1 + self._b1 * M[1]
+        th[m - 2] = c2 + self._b2 * M[m - 2]
+        hh = h[:, None]
+        coeffs = np.empty((m - 1, K, 4))
+        coeffs[..., 0] = th[:-1]
+        coeffs[..., 1] = (th[1:] - th[:-1]) / hh - hh * (2.0 * M[:-1] + M[1:]) / 6.0
+        coeffs[..., 2] = M[:-1] / 2.0
+        coeffs[..., 3] = (M[1:] - M[:-1]) / (6.0 * hh)
+        return th, coeffs

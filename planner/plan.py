@@ -1,0 +1,157 @@
+"""``plan(problem)``: the OCQS algorithm end to end (sections III.1-III.6).
+
+1. Intervals: the caller's, or the global scaling of one spline (Table 3's "assumed time").
+2. Layout and spline (III.1), contraction and scaling of every pair (III.2-III.3).
+3. Search over the pairs' outer knots (III.6).
+4. Compensation (III.4) with exact connections (replacing III.5), in the chosen mode;
+   connections that would leave the position bounds make their pairs stop pairs.
+5. The trajectory, its verification and the report.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .bounds import va_lower_bound
+from .compensation import Timing, build_connections, out_of_bounds, synchronise
+from .errors import InvalidProblem
+from .layout import ClampedSpline, knot_positions, knot_times
+from .pairs import PairSet
+from .problem import Problem
+from .scaling import scale_factor
+from .search import Fitter, SearchStats, run_search
+from .trajectory import Trajectory, TrajectoryBuilder
+from .verify import Verification, verify
+
+
+@dataclass
+class JointReport:
+    """One row of Table 3."""
+
+    assumed_time: float
+    initial_time: float
+    search_phases: int
+    searched_paths: int
+    minimized_time: float
+    compensated_time: float
+    vanished_intervals: int
+    stop_pairs: int
+
+    def to_dict(self):
+        return dict(vars(self))
+
+
+@dataclass
+class Plan:
+    problem: Problem
+    trajectory: Trajectory
+    verification: Verification
+    per_joint: list[JointReport]
+    lower_bound: float
+    lower_bound_per_joint: np.ndarray
+    intervals: np.ndarray  # the initial intervals used for the layout
+    compute_ms: float
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def total_time(self) -> float:
+        return self.trajectory.total_time
+
+    @property
+    def gap(self) -> float:
+        return self.total_time / self.lower_bound if self.lower_bound > 0 else 1.0
+
+
+def _merge_repeated(via: np.ndarray):
+    """Drop via-points equal to their predecessor for every joint; return the kept rows
+    and, for every original row, the index of the kept row it maps to."""
+    same = np.concatenate([[False], np.all(np.diff(via, axis=0) == 0.0, axis=1)])
+    keep = ~same
+    index = np.cumsum(keep) - 1
+    return via[keep], index, keep
+
+
+def assumed_intervals(via, vlim, alim, jlim) -> np.ndarray:
+    """Initial intervals by global scaling of one spline (Lin, Chang & Luh 1983).
+
+    Start from h_i = max_j |dtheta_ij| / v_j (each stretch at the slowest joint's top
+    speed), fit the layout spline, and multiply every interval by the one factor K of
+    eq. (17) taken over all pieces of all joints, which brings the worst joint's worst
+    ratio to 1 (docs/ALGORITHM.md, "Assumed time").
+    """
+    d = np.abs(np.diff(via, axis=0)) / vlim
+    h0 = d.max(axis=1)
+    h0 = np.maximum(h0, 1e-6 * h0.max())
+    t = knot_times(h0)
+    _, coeffs = ClampedSpline(t).fit(knot_positions(via))
+    h = np.diff(t)[:, None]
+    z = np.zeros_like(h)
+    K = scale_factor(coeffs, z, h, coeffs, z, z, vlim, alim, jlim)
+    return h0 * float(K.max())
+
+
+def _assemble(pairs: PairSet, timing: Timing, conns, names) -> Trajectory:
+    n, N = pairs.dA.shape
+    tb = TrajectoryBuilder(N)
+    for j in range(N):
+        tb.add(j, pairs.dA[0, j], pairs.cA[0, j], "cubic")
+        tb.add(j, pairs.dB[0, j], pairs.cB[0, j], "cubic")
+        for k in range(n - 1):
+            c = conns[k][j]
+            for d, cf in zip(c.durations, c.coeffs):
+                tb.add(j, d, cf, "quadratic" if c.kind == "quadratic" else "connection")
+            tb.add(j, pairs.dA[k + 1, j], pairs.cA[k + 1, j], "cubic")
+            if k + 1 < n - 1:
+                tb.anchor(j, timing.via_times[j, k + 1])
+            tb.add(j, pairs.dB[k + 1, j], pairs.cB[k + 1, j], "cubic")
+        tb.anchor(j, timing.via_times[j, n - 1])
+        if timing.dwell[j] > 0:
+            tb.add(j, timing.dwell[j], [pairs.p_end[n - 1, j], 0.0, 0.0, 0.0], "dwell")
+        tb.anchor(j, timing.total_time)
+    return tb.build(timing.via_times, names)
+
+
+def plan(problem: Problem) -> Plan:
+    t_start = time.perf_counter()
+    lim = problem.limits
+    V, A, J = lim.velocity, lim.acceleration, lim.jerk
+    via, index, keep = _merge_repeated(problem.via_points)
+    if len(via) < 2:
+        raise InvalidProblem("all via-points are the same: there is no motion to plan", field="via_points")
+    if problem.intervals is not None:
+        intervals = problem.intervals[keep[1:]]
+        assumed = float(problem.intervals.sum())
+    else:
+        intervals = assumed_intervals(via, V, A, J)
+        assumed = float(intervals.sum())
+    fitter = Fitter(via, intervals, V, A, J, lim.lower, lim.upper)
+    s = problem.search
+    pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, problem.mode)
+    timing, conns = None, None
+    for _ in range(len(via) * problem.N + 1):
+        timing = synchronise(pairs, V, A, problem.mode)
+        conns = build_connections(pairs, timing, V, A)
+        bad = out_of_bounds(conns, lim.lower, lim.upper)
+        if not bad:
+            break
+        mask = np.zeros(pairs.dA.shape, bool)
+        for k, j in bad:
+            mask[k, j] = mask[k + 1, j] = True
+        pairs = pairs.select(mask, fitter.stops)
+    traj = _assemble(pairs, timing, conns, problem.joint_names)
+    traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
+    check = verify(traj, problem)
+    lb_joint = va_lower_bound(problem.via_points, V, A)
+    rows = _table(stats, pairs, timing, assumed, problem.N)
+    ms = (time.perf_counter() - t_start) * 1e3
+    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms)
+
+
+def _table(stats: SearchStats, pairs: PairSet, timing: Timing, assumed: float, N: int) -> list[JointReport]:
+    vanished = (pairs.dA <= 0).sum(0) + (pairs.dB <= 0).sum(0)
+    return [JointReport(assumed, float(stats.initial_total[j]), int(stats.phases[j]), int(stats.paths[j]),
+                        float(stats.final_total[j]), float(timing.total_time), int(vanished[j]),
+                        int(pairs.stop[:, j].sum())) for j in range(N)]

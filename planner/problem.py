@@ -1,0 +1,118 @@
+"""The planning problem in internal units (radians, seconds, SI), validated.
+
+Eqs. (1)-(8) of the report: n via-points for N joints, optional intervals h_i, limits on
+position, velocity, acceleration and jerk (torque with the dynamics). Construction checks
+every field and raises :class:`planner.errors.InvalidProblem` naming it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import InvalidProblem
+
+MODES = ("constrained", "unconstrained")
+CONTINUITIES = ("C1",)
+
+
+def _vector(value, name: str, N: int, positive: bool = False, allow_inf: bool = False) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidProblem("must be a list of numbers", field=name) from None
+    if arr.ndim == 0:
+        arr = np.full(N, float(arr))
+    if arr.shape != (N,):
+        raise InvalidProblem(f"must have {N} values (one per joint), got shape {list(arr.shape)}", field=name)
+    bad = np.isnan(arr) if allow_inf else ~np.isfinite(arr)
+    if bad.any():
+        raise InvalidProblem(f"value {int(np.flatnonzero(bad)[0])} is not a finite number", field=name)
+    if positive and (arr <= 0).any():
+        raise InvalidProblem(f"value {int(np.flatnonzero(arr <= 0)[0])} must be positive", field=name)
+    return arr
+
+
+@dataclass
+class Limits:
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    torque: np.ndarray | None = None
+
+
+@dataclass
+class SearchOptions:
+    enabled: bool = True
+    theta_div: float = float(np.deg2rad(10.0))  # report, section III.6
+    tol: float = 0.01  # s, Table 3
+
+
+@dataclass
+class Problem:
+    via_points: np.ndarray  # (n, N), rad
+    limits: Limits
+    intervals: np.ndarray | None = None  # (n-1,), s
+    mode: str = "constrained"
+    continuity: str = "C1"
+    search: SearchOptions = field(default_factory=SearchOptions)
+    joint_names: list[str] | None = None
+
+    def __post_init__(self):
+        try:
+            via = np.asarray(self.via_points, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidProblem("must be a rectangular table of numbers", field="via_points") from None
+        if via.ndim != 2 or via.shape[0] < 2 or via.shape[1] < 1:
+            raise InvalidProblem("needs at least 2 rows of at least 1 joint value", field="via_points")
+        if not np.isfinite(via).all():
+            i, j = np.argwhere(~np.isfinite(via))[0]
+            raise InvalidProblem(f"row {i}, joint {j} is not a finite number", field="via_points")
+        n, N = via.shape
+        self.via_points = via
+        lim = self.limits
+        lim.velocity = _vector(lim.velocity, "limits.velocity", N, positive=True)
+        lim.acceleration = _vector(lim.acceleration, "limits.acceleration", N, positive=True)
+        lim.jerk = _vector(lim.jerk, "limits.jerk", N, positive=True)
+        lim.lower = _vector(lim.lower, "limits.position.lower", N, allow_inf=True)
+        lim.upper = _vector(lim.upper, "limits.position.upper", N, allow_inf=True)
+        if (lim.lower >= lim.upper).any():
+            j = int(np.flatnonzero(lim.lower >= lim.upper)[0])
+            raise InvalidProblem(f"joint {j}: lower bound must be below the upper bound", field="limits.position")
+        if lim.torque is not None:
+            lim.torque = _vector(lim.torque, "limits.torque", N, positive=True)
+        out = (via < lim.lower) | (via > lim.upper)
+        if out.any():
+            i, j = np.argwhere(out)[0]
+            raise InvalidProblem(f"row {i}, joint {j} lies outside the position bounds", field="via_points")
+        if self.intervals is not None:
+            h = np.asarray(self.intervals, dtype=float)
+            if h.shape != (n - 1,):
+                raise InvalidProblem(f"must have n-1 = {n - 1} values", field="intervals")
+            if not (np.isfinite(h).all() and (h > 0).all()):
+                raise InvalidProblem("every interval must be a positive finite number of seconds", field="intervals")
+            self.intervals = h
+        if self.mode not in MODES:
+            raise InvalidProblem(f"must be one of {', '.join(MODES)}", field="mode")
+        if self.continuity not in CONTINUITIES:
+            raise InvalidProblem(f"must be one of {', '.join(CONTINUITIES)}", field="continuity")
+        s = self.search
+        if not (np.isfinite(s.theta_div) and s.theta_div > 0):
+            raise InvalidProblem("must be positive", field="search.theta_div")
+        if not (np.isfinite(s.tol) and s.tol > 0):
+            raise InvalidProblem("must be positive", field="search.tol")
+        if self.joint_names is None:
+            self.joint_names = [f"joint{j + 1}" for j in range(N)]
+        elif len(self.joint_names) != N:
+            raise InvalidProblem(f"must name {N} joints", field="joint_names")
+
+    @property
+    def n(self) -> int:
+        return self.via_points.shape[0]
+
+    @property
+    def N(self) -> int:
+        return self.via_points.shape[1]
