@@ -118,7 +118,8 @@ def test_dh_constants_are_appendix_d_converted_to_si():
     ranges = np.deg2rad(PRINTED_RANGE_DEG)
     np.testing.assert_allclose(puma_dh.LOWER, ranges[:, 0], rtol=1e-15)
     np.testing.assert_allclose(puma_dh.UPPER, ranges[:, 1], rtol=1e-15)
-    np.testing.assert_allclose(puma_dh.VELOCITY_LIMIT, np.deg2rad(PRINTED_VELOCITY_DEG_S), rtol=1e-15)
+    velocity = np.deg2rad(PRINTED_VELOCITY_DEG_S)
+    np.testing.assert_allclose(puma_dh.VELOCITY_LIMIT, velocity, rtol=1e-15)
     np.testing.assert_allclose(puma_dh.EFFORT_LIMIT, PRINTED_TORQUE_NM, rtol=1e-15)
 
 
@@ -233,13 +234,13 @@ def test_urdf_and_dh_built_models_have_the_same_bodies(urdf_model, dh_model):
 
 def test_every_link_frame_is_the_dh_frame_at_random_configurations(urdf_model, dh_model):
     data_urdf, data_dh = urdf_model.createData(), dh_model.createData()
-    names = [*puma_dh.LINK_NAMES[:5], "link6", "flange"]  # the flange is DH frame 6
+    names = [*puma_dh.LINK_NAMES, "flange"]
     for q in _random_configurations(urdf_model):
         pin.framesForwardKinematics(urdf_model, data_urdf, q)
         pin.framesForwardKinematics(dh_model, data_dh, q)
-        expected = _numpy_dh_frames(q)
-        for k, name in enumerate(names):
-            target = expected[min(k, 5)]
+        dh_frames = _numpy_dh_frames(q)
+        targets = [*dh_frames, dh_frames[5]]  # the flange is DH frame 6
+        for name, target in zip(names, targets):
             for model, data in ((urdf_model, data_urdf), (dh_model, data_dh)):
                 placement = data.oMf[model.getFrameId(name)]
                 # 1e-12 m / 1e-12: the same transforms in a different order of products
@@ -333,14 +334,18 @@ def test_gravity_torque_at_via_point_2_exceeds_18_nm_on_joint_3(urdf_model):
 def test_loaded_variant_changes_only_link_6(urdf_model):
     loaded = load_model("puma600", payload=True)
     assert loaded.inertias[6].mass == pytest.approx(2.75, rel=1e-15)  # row "6 (loaded)"
-    np.testing.assert_allclose(loaded.inertias[6].matrix(), puma_dh.build_model(True).inertias[6].matrix(), atol=1e-14)
+    built = puma_dh.build_model(payload=True)
+    np.testing.assert_allclose(loaded.inertias[6].matrix(), built.inertias[6].matrix(), atol=1e-14)
     for joint in range(1, 6):  # links 1-5 are the same bodies
-        np.testing.assert_allclose(loaded.inertias[joint].matrix(), urdf_model.inertias[joint].matrix())
+        np.testing.assert_allclose(
+            loaded.inertias[joint].matrix(), urdf_model.inertias[joint].matrix(), rtol=1e-15
+        )
     # Total 29.54 - 0.45 + 2.75 = 31.84 kg.
     assert sum(i.mass for i in loaded.inertias) == pytest.approx(31.84, rel=1e-12)
     # The payload's centre of mass is on the joint-6 axis too, so joint 6 still feels no
     # gravity, while the heavier wrist loads joint 5 more (lever 8.018 cm, 2.75 kg).
-    tau_empty, tau_loaded = _gravity(urdf_model, VIA_POINT_1_DEG), _gravity(loaded, VIA_POINT_1_DEG)
+    tau_empty = _gravity(urdf_model, VIA_POINT_1_DEG)
+    tau_loaded = _gravity(loaded, VIA_POINT_1_DEG)
     assert tau_loaded[5] == pytest.approx(0.0, abs=1e-12)
     assert abs(tau_loaded[4]) > abs(tau_empty[4])
 
