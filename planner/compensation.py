@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .connection import Connection, min_time, next_feasible, position_range, profile
+from .connection import Connection, min_time, next_feasible, next_feasible_vec, position_range, profile
 from .pairs import PairSet
 
 
@@ -45,23 +45,16 @@ def constrained(pairs: PairSet, vlim, alim) -> Timing:
     n, N = pairs.dA.shape
     before, after = pairs.before_via(), pairs.after_via()
     cmin = _shortest(pairs, vlim, alim)
-    conn = np.zeros((n - 1, N))
-    S = np.zeros(n - 1)
-    for k in range(n - 1):
-        fixed = after[k] + before[k + 1]
-        s = float(np.max(fixed + cmin[k]))
-        for _ in range(10 * N + 10):
-            moved = False
-            for j in range(N):
-                want = s - fixed[j]
-                got = next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j])
-                if got > want * (1 + 1e-12) + 1e-15:
-                    s += got - want
-                    moved = True
-            if not moved:
-                break
-        S[k] = s
-        conn[k] = np.maximum(s - fixed, cmin[k])
+    fixed = after[:-1] + before[1:]  # (n-1, N)
+    ends = (pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:], vlim, alim)
+    S = (fixed + cmin).max(axis=1)
+    for _ in range(4 * N + 4):  # every joint has at most one gap per stretch
+        got = next_feasible_vec(S[:, None] - fixed, *ends)
+        S_new = np.maximum(S, (fixed + got).max(axis=1))
+        if np.all(S_new <= S):
+            break
+        S = S_new
+    conn = np.maximum(S[:, None] - fixed, cmin)
     via = np.concatenate([[0.0], np.cumsum(S)])
     own = pairs.duration.sum(0) + cmin.sum(0)
     return Timing(conn, np.tile(via, (N, 1)), np.zeros(N), float(via[-1]), own)

@@ -175,3 +175,31 @@ def position_range(conn: Connection) -> tuple[float, float]:
                 vals.append(c[0] + c[1] * ts + c[2] * ts * ts)
         lo, hi = min(lo, *vals), max(hi, *vals)
     return lo, hi
+
+
+def _roots_dmax_vec(D, va, vb, V, A):
+    """Vectorised :func:`_roots_dmax`: three candidate arrays, NaN where not a root."""
+    W = (2.0 * A * D + va * va + vb * vb) / 2.0
+    lo = np.maximum(va, vb)
+    sq = np.sqrt(np.maximum(W, 0.0))
+    out = []
+    for vp in (sq, -sq):
+        ok = (W >= 0) & (vp >= lo - 1e-12) & (vp <= V + 1e-12)
+        out.append(np.where(ok, (2.0 * vp - va - vb) / A, np.nan))
+    Tcap = (2.0 * V - va - vb) / A
+    Dcap = (2.0 * V * V - va * va - vb * vb) / (2.0 * A)
+    Tl = Tcap + (D - Dcap) / V
+    out.append(np.where(Tl >= Tcap, Tl, np.nan))
+    return out
+
+
+def next_feasible_vec(T, pa, va, pb, vb, V, A):
+    """Vectorised :func:`next_feasible`."""
+    T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
+    T = np.maximum(T, min_time(pa, va, pb, vb, V, A))
+    D = pb - pa
+    best = np.where(is_feasible(T, pa, va, pb, vb, V, A), T, np.inf)
+    for c in _roots_dmax_vec(D, va, vb, V, A) + _roots_dmax_vec(-D, -va, -vb, V, A):
+        ok = (c > T) & is_feasible(np.where(np.isnan(c), T, c), pa, va, pb, vb, V, A)
+        best = np.where(ok & (c < best), c, best)
+    return best

@@ -26,12 +26,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .connection import min_time
+from .connection import min_time, next_feasible_vec
+from .compensation import constrained
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet, build_pairs, stop_pairs
 
 N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
 MAX_PHASES = 8
+MAX_ROUNDS = 4
 
 
 @dataclass
@@ -117,62 +119,90 @@ def _neighbour_terms(fitter: Fitter, cur: PairSet, cand: PairSet, C: int):
     return kc, kk, rc
 
 
-def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str):
-    """Replace kept pairs by better candidates, even pairs first, then odd ones.
+def _top2_others(st: np.ndarray) -> np.ndarray:
+    """For every column j, the row-wise maximum over the other columns."""
+    N = st.shape[1]
+    if N == 1:
+        return np.zeros_like(st)
+    order = np.argsort(st, axis=1)
+    m1 = np.take_along_axis(st, order[:, -1:], axis=1)
+    m2 = np.take_along_axis(st, order[:, -2:-1], axis=1)
+    return np.where(np.arange(N)[None, :] == order[:, -1:], m2, m1)
 
-    Unconstrained mode judges a pair by its joint's own time (connection before + pair +
-    connection after). Constrained mode judges it by the synchronised time of the two
-    stretches it belongs to, S_{k-1} + S_k with S the slowest joint's stretch; there the
-    joints are taken one after the other so that the others' stretches are fixed.
+
+def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str):
+    """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
+    pair's neighbours are fixed while it is judged).
+
+    Unconstrained mode judges a pair by its joint's own time: connection before + pair +
+    connection after. Constrained mode judges it by the synchronised time of the two
+    stretches it belongs to, S_{k-1} + S_k, where S is the slowest joint's stretch and
+    the joint's own stretch is taken at its next feasible duration (a fixed-duration
+    connection can have a gap); there one joint per pair changes at a time (the one that
+    gains most), repeated while anything improves, so the others' stretches stay fixed.
     Returns the new kept pairs and the chosen candidate index (n, N), -1 where kept.
     """
     n, N = cur.dA.shape
     choice = np.full((n, N), -1)
-    joint_groups = [np.arange(N)] if mode == "unconstrained" else [np.array([j]) for j in range(N)]
-    for parity in (0, 1):
-        on_parity = (np.arange(n) % 2 == parity)[:, None]
-        for group in joint_groups:
+    V, A = fitter.vlim, fitter.alim
+    sweeps = 1 if mode == "unconstrained" else N
+    for _ in range(sweeps):
+        changed = False
+        for parity in (0, 1):
+            on_parity = (np.arange(n) % 2 == parity)[:, None]
             kc, kk, rc = _neighbour_terms(fitter, cur, cand, C)
             cin, cout, bef, aft = kc
             kin, kout, kbef, kaft = kk
             if mode == "unconstrained":
                 lc = cin + cur.duration + cout
                 lk = kin + rc.duration + kout
+                best = np.argmin(lk, axis=1)
+                lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
+                better = lbest < lc - 1e-12 * (1.0 + lc)
             else:
-                # stretch k of joint j = after(k) + connection k + before(k+1)
-                st = aft[:-1] + cout[:-1] + bef[1:]  # (n-1, N), current
-                j = int(group[0])
-                others = np.delete(st, j, axis=1).max(axis=1) if N > 1 else np.zeros(n - 1)
-                prev_o = np.concatenate([[0.0], others])  # stretch k-1 for pair k
-                next_o = np.concatenate([others, [0.0]])  # stretch k for pair k
-                aprev = np.concatenate([[0.0], aft[:-1, j]])  # kept pair k-1 after its via
-                bnext = np.concatenate([bef[1:, j], [0.0]])
-                has_prev = np.arange(n) > 0
-                has_next = np.arange(n) < n - 1
+                st = aft[:-1] + cout[:-1] + bef[1:]  # (n-1, N) current shortest stretches
+                oth = _top2_others(st)
+                zero = np.zeros((1, N))
+                prev_o = np.vstack([zero, oth])  # S_{k-1} of the other joints, for pair k
+                next_o = np.vstack([oth, zero])
+                aprev = np.vstack([zero, aft[:-1]])
+                bnext = np.vstack([bef[1:], zero])
+                pe_prev = np.vstack([zero, cur.p_end[:-1]])
+                ve_prev = np.vstack([zero, cur.v_end[:-1]])
+                ps_next = np.vstack([cur.p_start[1:], zero])
+                vs_next = np.vstack([cur.v_start[1:], zero])
+                has_prev = (np.arange(n) > 0)[:, None]
+                has_next = (np.arange(n) < n - 1)[:, None]
+                e = lambda x: x[:, None, :]  # noqa: E731
 
-                def metric(cin_, cout_, bef_, aft_):
-                    sp = np.where(has_prev, np.maximum(prev_o, aprev + cin_ + bef_), 0.0)
-                    sn = np.where(has_next, np.maximum(next_o, aft_ + cout_ + bnext), 0.0)
-                    return sp + sn
+                def exact(ps, vs, pe, ve, cin_, cout_, bef_, aft_, x=lambda y: y):
+                    fp = x(aprev) + bef_
+                    tp = next_feasible_vec(np.maximum(x(prev_o), fp + cin_) - fp, x(pe_prev), x(ve_prev), ps, vs,
+                                           V, A)
+                    fn = aft_ + x(bnext)
+                    tn = next_feasible_vec(np.maximum(x(next_o), fn + cout_) - fn, pe, ve, x(ps_next),
+                                           x(vs_next), V, A)
+                    return (np.where(x(has_prev), np.maximum(x(prev_o), fp + tp), 0.0)
+                            + np.where(x(has_next), np.maximum(x(next_o), fn + tn), 0.0))
 
-                lc = np.zeros((n, N))
-                lk = np.full((n, C, N), np.inf)
-                lc[:, j] = metric(cin[:, j], cout[:, j], bef[:, j], aft[:, j])
-                lk[:, :, j] = np.stack([metric(kin[:, c, j], kout[:, c, j], kbef[:, c, j], kaft[:, c, j])
-                                        for c in range(C)], axis=1)
-            best = np.argmin(lk, axis=1)  # (n, N)
-            lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-            better = lbest < lc - 1e-12 * (1.0 + lc)
-            mask = np.zeros(N, bool)
-            mask[group] = True
-            better &= on_parity & (active & mask)[None, :]
+                lc = exact(cur.p_start, cur.v_start, cur.p_end, cur.v_end, cin, cout, bef, aft)
+                lk = exact(rc.p_start, rc.v_start, rc.p_end, rc.v_end, kin, kout, kbef, kaft, x=e)
+                best = np.argmin(lk, axis=1)
+                lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
+                gain = np.where(active[None, :], lc - lbest, -np.inf)
+                jbest = np.argmax(gain, axis=1)
+                better = (np.arange(N)[None, :] == jbest[:, None]) & (lbest < lc - 1e-12 * (1.0 + lc))
+            better &= on_parity & active[None, :]
             if not better.any():
                 continue
+            changed = True
             colidx = best * N + np.arange(N)[None, :]
             picked = PairSet(**{k: np.take_along_axis(v, colidx if v.ndim == 2 else colidx[..., None], axis=1)
                                 for k, v in vars(cand).items()})
             cur = cur.select(better, picked)
             choice = np.where(better, best, choice)
+        if not changed:
+            break
     return cur, choice
 
 
@@ -192,7 +222,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     zeros = np.zeros((n, N))
     kept = fitter.fit(zeros, zeros, cols)
     initial = fitter.totals(kept, cols)
-    progress = initial.copy() if mode == "unconstrained" else np.full(N, synchronised_total(fitter, kept))
+    progress = initial.copy() if mode == "unconstrained" else \
+        np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
     phases = np.zeros(N, int)
     paths = np.ones(N, int)  # the initial fit is the first path
     if not enabled or n < 2:
@@ -211,9 +242,18 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     C = N_DIRECTIONS + 1
     allcols = np.tile(cols, N_DIRECTIONS)
     stops = fitter.stops
+    rounds, round_start = 1, float(total.max())
     for _ in range(100000):
         if not active.any():
-            break
+            # A new round from theta_div while the previous one still gained (the
+            # accepted pairs changed the neighbourhood every pair is judged in).
+            if rounds >= MAX_ROUNDS or round_start - float(total.max()) < tol:
+                break
+            rounds, round_start = rounds + 1, float(total.max())
+            active[:] = True
+            step[:], u[:] = theta_div, 1
+            base_same, base_apart = o_same.copy(), o_apart.copy()
+            phase_start = total.copy()
         d = (u * step)[None, :]
         cs = np.concatenate([base_same + s[0] * d for s in signs], axis=1)
         ca = np.concatenate([base_apart + s[1] * d for s in signs], axis=1)
@@ -226,7 +266,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         o_apart = np.where(chosen_fit, base_apart + signs[ci, 1] * d, o_apart)
         paths[active] += N_DIRECTIONS
         new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
-            np.full(N, synchronised_total(fitter, kept))
+            np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
         exchanged = (choice >= 0).any(axis=0) & active
         total = np.where(active, new_total, total)
         u = np.where(exchanged, u + 1, u)
