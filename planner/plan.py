@@ -114,6 +114,25 @@ def _assemble(pairs: PairSet, timing: Timing, conns, names) -> Trajectory:
     return tb.build(timing.via_times, names)
 
 
+def _compensate(fitter: Fitter, pairs: PairSet, mode: str):
+    """Compensation (III.4) and the connection profiles; a connection that would leave
+    the position bounds turns the pairs at both its ends into stop pairs (whose
+    rest-to-rest connections stay between the via-points), and the joints are
+    re-synchronised."""
+    V, A = fitter.vlim, fitter.alim
+    for _ in range(fitter.n * fitter.N + 1):
+        timing = synchronise(pairs, V, A, mode)
+        conns = build_connections(pairs, timing, V, A)
+        bad = out_of_bounds(conns, fitter.lower, fitter.upper)
+        if not bad:
+            break
+        mask = np.zeros(pairs.dA.shape, bool)
+        for k, j in bad:
+            mask[k, j] = mask[k + 1, j] = True
+        pairs = pairs.select(mask, fitter.stops)
+    return pairs, timing, conns
+
+
 def plan(problem: Problem) -> Plan:
     t_start = time.perf_counter()
     lim = problem.limits
@@ -129,18 +148,17 @@ def plan(problem: Problem) -> Plan:
         assumed = float(intervals.sum())
     fitter = Fitter(via, intervals, V, A, J, lim.lower, lim.upper)
     s = problem.search
-    pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, problem.mode)
-    timing, conns = None, None
-    for _ in range(len(via) * problem.N + 1):
-        timing = synchronise(pairs, V, A, problem.mode)
-        conns = build_connections(pairs, timing, V, A)
-        bad = out_of_bounds(conns, lim.lower, lim.upper)
-        if not bad:
-            break
-        mask = np.zeros(pairs.dA.shape, bool)
-        for k, j in bad:
-            mask[k, j] = mask[k + 1, j] = True
-        pairs = pairs.select(mask, fitter.stops)
+    # Unconstrained mode also tries the pairs the constrained search found: with the same
+    # pairs the unconstrained total is never above the constrained one, so the better of
+    # the two keeps unconstrained mode never slower than constrained mode.
+    modes = [problem.mode] + (["constrained"] if problem.mode == "unconstrained" and s.enabled else [])
+    best = None
+    for search_mode in modes:
+        pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
+        pairs, timing, conns = _compensate(fitter, pairs, problem.mode)
+        if best is None or timing.total_time < best[2].total_time:
+            best = (pairs, stats, timing, conns)
+    pairs, stats, timing, conns = best
     traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
     check = verify(traj, problem)

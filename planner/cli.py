@@ -1,0 +1,85 @@
+"""Command line: ``python -m planner plan REQUEST.json`` (also ``ocqs plan``).
+
+Prints the response JSON of the API contract; ``--table`` prints the per-joint
+bookkeeping of the report's Table 3 instead, with the total time, the lower bound and the
+checks. Exit status 2 on a bad or infeasible request, with the reason on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from pydantic import ValidationError
+
+from .errors import PlannerError
+from .schema import PlanRequest, PlanResponse, plan_request
+
+
+def format_table(resp: PlanResponse) -> str:
+    rows = resp.report.per_joint
+    head = ("joint", "assumed", "initial", "phases", "paths", "minimized", "compensated", "vanished", "stops")
+    lines = ["%-8s %9s %9s %7s %6s %10s %12s %9s %6s" % head]
+    for name, r in zip(resp.joint_names, rows):
+        lines.append("%-8s %9.3f %9.3f %7d %6d %10.3f %12.3f %9d %6d" % (
+            name, r.assumed_time, r.initial_time, r.search_phases, r.searched_paths, r.minimized_time,
+            r.compensated_time, r.vanished_intervals, r.stop_pairs))
+    rep = resp.report
+    lines.append("")
+    lines.append(f"total time   {resp.total_time:.3f} s ({resp.mode})")
+    lines.append(f"lower bound  {rep.lower_bound:.3f} s (v+a, rest-to-rest over monotone stretches); "
+                 f"gap {rep.gap:.3f}")
+    worst = {k: max(v) for k, v in rep.checks.max_ratio.model_dump().items() if v}
+    lines.append("checks       " + ("ok" if rep.checks.ok else "FAILED") + "; max |x|/limit: " +
+                 ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))
+    for v in rep.checks.violations:
+        lines.append("  violation: " + v)
+    lines.append(f"compute      {rep.compute_ms:.1f} ms")
+    return "\n".join(lines)
+
+
+def _error_text(exc: Exception) -> str:
+    if isinstance(exc, ValidationError):
+        parts = []
+        for e in exc.errors():
+            loc = ".".join(str(x) for x in e["loc"]) or "request"
+            parts.append(f"{loc}: {e['msg']}")
+        return "invalid request:\n  " + "\n  ".join(parts)
+    return f"cannot plan: {exc}"
+
+
+def cmd_plan(args) -> int:
+    try:
+        with open(args.request, encoding="utf-8") as fh:
+            payload = json.load(fh)
+    except (OSError, json.JSONDecodeError) as exc:
+        print(f"error: cannot read {args.request}: {exc}", file=sys.stderr)
+        return 2
+    try:
+        req = PlanRequest.model_validate(payload)
+        resp = plan_request(req)
+    except (ValidationError, PlannerError) as exc:
+        print("error: " + _error_text(exc), file=sys.stderr)
+        return 2
+    if args.table:
+        print(format_table(resp))
+    else:
+        print(resp.model_dump_json(indent=None if args.compact else 1))
+    return 0 if resp.report.checks.ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="ocqs", description="Minimum-time joint trajectories (OCQS), verified.")
+    sub = p.add_subparsers(dest="command", required=True)
+    pl = sub.add_parser("plan", help="plan a request file and print the response JSON")
+    pl.add_argument("request", help="request JSON file (see the API contract)")
+    pl.add_argument("--table", action="store_true", help="print the Table 3 bookkeeping instead of JSON")
+    pl.add_argument("--compact", action="store_true", help="JSON on one line")
+    pl.set_defaults(func=cmd_plan)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)

@@ -1,0 +1,333 @@
+"""The wire models of ``POST /plan`` (docs: the API contract, version 1).
+
+One definition, used by the command line, the server and the tests. A request is
+validated completely here (shapes, finite numbers, positive limits, via-points inside the
+position bounds, known robot and options); every error names its field. Capabilities that
+are not built yet are refused, never ignored.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+
+from .errors import InvalidProblem
+from .problem import Limits, Problem, SearchOptions
+from .robots import get_robot, robot_names
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+
+PUMA_EXAMPLE = {
+    "robot": "puma600",
+    "units": "deg",
+    "via_points": [[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
+                   [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10], [100, -70, -10, 60, 50, 10],
+                   [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]],
+    "intervals": None,
+    "limits": {
+        "velocity": [100, 95, 100, 150, 130, 110],
+        "acceleration": [45, 40, 75, 70, 90, 80],
+        "jerk": [60, 60, 55, 70, 75, 70],
+        "torque": [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],
+    },
+    "mode": "constrained",
+    "continuity": "C1",
+    "search": {"enabled": True, "theta_div": 10, "tol": 0.01},
+    "sample_rate": 100,
+}
+
+MAX_VIA_POINTS = 5000
+MAX_JOINTS = 12
+
+
+class PositionLimits(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    lower: list[Finite]
+    upper: list[Finite]
+
+
+class LimitsModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    position: PositionLimits | None = None
+    velocity: list[Positive]
+    acceleration: list[Positive]
+    jerk: list[Positive]
+    torque: list[Positive] | None = None
+
+
+class SearchModel(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    enabled: bool = True
+    theta_div: Positive = Field(10.0, description="first search step, in the request's units (deg or rad)")
+    tol: Positive = Field(0.01, description="stop once a phase improves the time by less than this (s)")
+
+
+class PlanRequest(BaseModel):
+    """A planning request. Angles in ``units`` (deg or rad), times in s, torque in N m."""
+
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PUMA_EXAMPLE]})
+
+    robot: str = "puma600"
+    units: Literal["rad", "deg"] = "rad"
+    via_points: list[list[Finite]] = Field(..., max_length=MAX_VIA_POINTS)
+    intervals: list[Positive] | None = None
+    limits: LimitsModel
+    mode: Literal["constrained", "unconstrained"] = "constrained"
+    continuity: Literal["C1", "C2"] = "C1"
+    refine: bool = False
+    search: SearchModel = Field(default_factory=SearchModel)
+    dynamics: bool = False
+    payload: bool = False
+    sample_rate: Annotated[float, Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
+
+    @field_validator("robot")
+    @classmethod
+    def _known_robot(cls, v: str) -> str:
+        if v not in robot_names():
+            raise ValueError(f"unknown robot {v!r}; known robots: {', '.join(robot_names())}")
+        return v
+
+    @field_validator("via_points")
+    @classmethod
+    def _via_shape(cls, v: list[list[float]], info: ValidationInfo):
+        if len(v) < 2:
+            raise ValueError("needs at least 2 via-points (rows)")
+        robot = info.data.get("robot")
+        N = get_robot(robot).n_joints if robot else len(v[0])
+        for i, row in enumerate(v):
+            if len(row) != N:
+                raise ValueError(f"row {i} has {len(row)} values; robot {robot!r} has {N} joints")
+        return v
+
+    @field_validator("intervals")
+    @classmethod
+    def _intervals_len(cls, v, info: ValidationInfo):
+        via = info.data.get("via_points")
+        if v is not None and via is not None and len(v) != len(via) - 1:
+            raise ValueError(f"needs n-1 = {len(via) - 1} values, got {len(v)}")
+        return v
+
+    @field_validator("limits")
+    @classmethod
+    def _limits_len(cls, v: LimitsModel, info: ValidationInfo):
+        robot = info.data.get("robot")
+        if not robot:
+            return v
+        N = get_robot(robot).n_joints
+        for name in ("velocity", "acceleration", "jerk", "torque"):
+            vals = getattr(v, name)
+            if vals is not None and len(vals) != N:
+                raise ValueError(f"{name}: needs {N} values (one per joint), got {len(vals)}")
+        if v.position is not None:
+            for name in ("lower", "upper"):
+                if len(getattr(v.position, name)) != N:
+                    raise ValueError(f"position.{name}: needs {N} values, got {len(getattr(v.position, name))}")
+            bad = [j for j in range(N) if v.position.lower[j] >= v.position.upper[j]]
+            if bad:
+                raise ValueError(f"position: joint {bad[0]}: lower bound must be below the upper bound")
+        return v
+
+    @field_validator("continuity")
+    @classmethod
+    def _continuity_built(cls, v):
+        if v != "C1":
+            raise ValueError("only 'C1' (the report's construction) is available in this version")
+        return v
+
+    @field_validator("refine")
+    @classmethod
+    def _refine_built(cls, v):
+        if v:
+            raise ValueError("refinement is not available in this version")
+        return v
+
+    @field_validator("dynamics", "payload")
+    @classmethod
+    def _dynamics_built(cls, v):
+        if v:
+            raise ValueError("the torque check and dynamic scaling are not available in this version")
+        return v
+
+    @model_validator(mode="after")
+    def _inside_bounds(self):
+        lower, upper = self.position_bounds_rad()
+        via = np.asarray(self.via_points, float) * self.unit_factor
+        tol = 1e-12 * (1.0 + np.abs(via))
+        out = (via < lower - tol) | (via > upper + tol)
+        if out.any():
+            i, j = (int(x) for x in np.argwhere(out)[0])
+            lo, hi = lower[j] / self.unit_factor, upper[j] / self.unit_factor
+            raise InvalidProblem(f"via_points[{i}][{j}] = {self.via_points[i][j]} lies outside the position "
+                                 f"bounds [{lo:.6g}, {hi:.6g}] {self.units}", field="via_points")
+        return self
+
+    @property
+    def unit_factor(self) -> float:
+        return math.pi / 180.0 if self.units == "deg" else 1.0
+
+    def position_bounds_rad(self):
+        info = get_robot(self.robot)
+        if self.limits.position is None:
+            return info.lower.copy(), info.upper.copy()
+        f = self.unit_factor
+        return np.asarray(self.limits.position.lower) * f, np.asarray(self.limits.position.upper) * f
+
+    def to_problem(self) -> Problem:
+        """The problem in radians and SI units."""
+        f = self.unit_factor
+        info = get_robot(self.robot)
+        lower, upper = self.position_bounds_rad()
+        lim = self.limits
+        # Clip via-points that sit on a bound up to rounding of the unit conversion.
+        via = np.clip(np.asarray(self.via_points, float) * f, lower, upper)
+        torque = np.asarray(lim.torque, float) if lim.torque is not None else info.effort.copy()
+        return Problem(
+            via_points=via,
+            limits=Limits(np.asarray(lim.velocity) * f, np.asarray(lim.acceleration) * f,
+                          np.asarray(lim.jerk) * f, lower, upper, torque),
+            intervals=None if self.intervals is None else np.asarray(self.intervals, float),
+            mode=self.mode,
+            continuity=self.continuity,
+            search=SearchOptions(self.search.enabled, self.search.theta_div * f, self.search.tol),
+            joint_names=list(info.joint_names),
+        )
+
+
+# ---- response -----------------------------------------------------------------------
+
+
+class Piece(BaseModel):
+    kind: str = Field(description="role of the piece: cubic, quadratic, connection or dwell")
+    t0: float
+    t1: float
+    coeffs: list[float] = Field(description="value(t) = sum_k coeffs[k] (t - t0)^k, request units")
+
+
+class Samples(BaseModel):
+    t: list[float]
+    position: list[list[float]]
+    velocity: list[list[float]]
+    acceleration: list[list[float]]
+    jerk: list[list[float]]
+    torque: list[list[float]] | None = None
+
+
+class TimeFromStart(BaseModel):
+    sec: int
+    nanosec: int
+
+
+class TrajectoryPoint(BaseModel):
+    positions: list[float]
+    velocities: list[float]
+    accelerations: list[float]
+    effort: list[float] = Field(default_factory=list)
+    time_from_start: TimeFromStart
+
+
+class JointTrajectory(BaseModel):
+    joint_names: list[str]
+    points: list[TrajectoryPoint]
+
+
+class JointRow(BaseModel):
+    assumed_time: float
+    initial_time: float
+    search_phases: int
+    searched_paths: int
+    minimized_time: float
+    compensated_time: float
+    vanished_intervals: int
+    stop_pairs: int = 0
+
+
+class MaxRatio(BaseModel):
+    velocity: list[float]
+    acceleration: list[float]
+    jerk: list[float]
+    torque: list[float] | None = None
+
+
+class Checks(BaseModel):
+    ok: bool
+    max_ratio: MaxRatio
+    violations: list[str] = Field(default_factory=list)
+    max_via_error: float = 0.0
+    max_acceleration_jump: list[float] = Field(default_factory=list, description="request units / s^2")
+    shared_via_instants: bool = True
+
+
+class Report(BaseModel):
+    per_joint: list[JointRow]
+    checks: Checks
+    compute_ms: float
+    lower_bound: float = Field(description="rigorous lower bound on the total time under v and a limits (s)")
+    lower_bound_per_joint: list[float]
+    gap: float = Field(description="total_time / lower_bound")
+    assumed_intervals: list[float]
+
+
+class PlanResponse(BaseModel):
+    total_time: float
+    units: Literal["rad", "deg"]
+    mode: Literal["constrained", "unconstrained"]
+    continuity: str = "C1"
+    joint_names: list[str]
+    via_times: list[list[float]]
+    pieces: list[list[Piece]]
+    samples: Samples | None = None
+    joint_trajectory: JointTrajectory | None = None
+    report: Report
+
+
+def _clean(a) -> list:
+    """Floats for JSON; never NaN (a NaN here is a bug and raises)."""
+    arr = np.asarray(a, float)
+    if not np.isfinite(arr).all():
+        raise ArithmeticError("non-finite number in a plan")
+    return arr.tolist()
+
+
+def build_response(req: PlanRequest, plan) -> PlanResponse:
+    f = 1.0 / req.unit_factor
+    traj = plan.trajectory
+    pieces = []
+    for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds):
+        pieces.append([Piece(kind=k[p], t0=float(b[p]), t1=float(b[p + 1]), coeffs=_clean(c[p] * f))
+                       for p in range(len(c))])
+    samples = jt = None
+    if req.sample_rate > 0:
+        s = traj.sample(req.sample_rate)
+        samples = Samples(t=_clean(s["t"]), **{k: _clean(s[k] * f) for k in
+                                               ("position", "velocity", "acceleration", "jerk")})
+        pts = []
+        for i, t in enumerate(s["t"]):
+            ns = int(round(float(t) * 1e9))
+            pts.append(TrajectoryPoint(positions=s["position"][i].tolist(), velocities=s["velocity"][i].tolist(),
+                                       accelerations=s["acceleration"][i].tolist(),
+                                       time_from_start=TimeFromStart(sec=ns // 1_000_000_000,
+                                                                     nanosec=ns % 1_000_000_000)))
+        jt = JointTrajectory(joint_names=list(traj.joint_names), points=pts)
+    v = plan.verification
+    checks = Checks(ok=v.ok, max_ratio=MaxRatio(**{k: _clean(x) for k, x in v.max_ratio.items()}),
+                    violations=v.violations, max_via_error=float(v.max_via_error) * f,
+                    max_acceleration_jump=_clean(np.asarray(v.max_acceleration_jump) * f),
+                    shared_via_instants=v.shared_via_instants)
+    report = Report(per_joint=[JointRow(**r.to_dict()) for r in plan.per_joint], checks=checks,
+                    compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
+                    lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
+                    assumed_intervals=_clean(plan.intervals))
+    return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
+                        joint_names=list(traj.joint_names), via_times=_clean(traj.via_times), pieces=pieces,
+                        samples=samples, joint_trajectory=jt, report=report)
+
+
+def plan_request(req: PlanRequest) -> PlanResponse:
+    """Validate, plan and serialise: the whole ``POST /plan``."""
+    from .plan import plan
+
+    return build_response(req, plan(req.to_problem()))
