@@ -194,12 +194,12 @@ def _roots_dmax_vec(D, va, vb, V, A):
 
 
 def next_feasible_vec(T, pa, va, pb, vb, V, A):
-    """Vectorised :func:`next_feasible`."""
+    """Vectorised :func:`next_feasible`: every candidate (T itself and the roots of
+    Dmax = D and Dmin = D) is tested in one stacked call."""
     T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
     T = np.maximum(T, min_time(pa, va, pb, vb, V, A))
     D = pb - pa
-    best = np.where(is_feasible(T, pa, va, pb, vb, V, A), T, np.inf)
-    for c in _roots_dmax_vec(D, va, vb, V, A) + _roots_dmax_vec(-D, -va, -vb, V, A):
-        ok = (c > T) & is_feasible(np.where(np.isnan(c), T, c), pa, va, pb, vb, V, A)
-        best = np.where(ok & (c < best), c, best)
-    return best
+    roots = _roots_dmax_vec(D, va, vb, V, A) + _roots_dmax_vec(-D, -va, -vb, V, A)
+    cands = np.stack([T] + [np.where(np.isnan(c) | (c <= T), np.inf, c) for c in roots])
+    ok = is_feasible(np.where(np.isfinite(cands), cands, T), pa, va, pb, vb, V, A) & np.isfinite(cands)
+    return np.where(ok, cands, np.inf).min(axis=0)
