@@ -194,12 +194,20 @@ def _roots_dmax_vec(D, va, vb, V, A):
 
 
 def next_feasible_vec(T, pa, va, pb, vb, V, A):
-    """Vectorised :func:`next_feasible`: every candidate (T itself and the roots of
-    Dmax = D and Dmin = D) is tested in one stacked call."""
+    """Vectorised :func:`next_feasible`. Most durations are feasible as asked; only the
+    others are tested against the candidates (the roots of Dmax = D and Dmin = D), in one
+    stacked call."""
     T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
     T = np.maximum(T, min_time(pa, va, pb, vb, V, A))
-    D = pb - pa
-    roots = _roots_dmax_vec(D, va, vb, V, A) + _roots_dmax_vec(-D, -va, -vb, V, A)
-    cands = np.stack([T] + [np.where(np.isnan(c) | (c <= T), np.inf, c) for c in roots])
-    ok = is_feasible(np.where(np.isfinite(cands), cands, T), pa, va, pb, vb, V, A) & np.isfinite(cands)
-    return np.where(ok, cands, np.inf).min(axis=0)
+    ok = is_feasible(T, pa, va, pb, vb, V, A)
+    if ok.all():
+        return T
+    bad = ~ok
+    t, a_, b_, c_, d_, V_, A_ = (x[bad] for x in (T, pa, va, pb, vb, V, A))
+    D = c_ - a_
+    roots = _roots_dmax_vec(D, b_, d_, V_, A_) + _roots_dmax_vec(-D, -b_, -d_, V_, A_)
+    cands = np.stack([np.where(np.isnan(c) | (c <= t), np.inf, c) for c in roots])
+    good = is_feasible(np.where(np.isfinite(cands), cands, t), a_, b_, c_, d_, V_, A_) & np.isfinite(cands)
+    out = T.copy()
+    out[bad] = np.where(good, cands, np.inf).min(axis=0)
+    return out

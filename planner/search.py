@@ -95,28 +95,18 @@ def _parts(ps: PairSet, n: int):
 
 
 def _neighbour_terms(fitter: Fitter, cur: PairSet, cand: PairSet, C: int):
-    """For the kept pairs (n, N) and the candidates (n, C, N): the connection from the kept
-    previous pair and to the kept next pair (0 where there is none), and the pair's time
-    before and after its via-point."""
+    """For C candidates (n, C, N): the shortest connection from the kept previous pair and
+    to the kept next pair (0 where there is none), and the time before and after the
+    via-point. Returns (cin, cout, before, after) and the candidates reshaped."""
     n, N = cur.dA.shape
+    rc = PairSet(**{k: v.reshape((n, C, N) + v.shape[2:]) for k, v in vars(cand).items()})
+    e = lambda x: x[:, None]  # noqa: E731
+    cin = np.zeros((n, C, N))
+    cout = np.zeros((n, C, N))
     V, A = fitter.vlim, fitter.alim
-
-    def terms(p_start, v_start, p_end, v_end, expand):
-        prev_p, prev_v = cur.p_end[:-1], cur.v_end[:-1]
-        next_p, next_v = cur.p_start[1:], cur.v_start[1:]
-        if expand:
-            prev_p, prev_v, next_p, next_v = (x[:, None] for x in (prev_p, prev_v, next_p, next_v))
-        cin = np.zeros(p_start.shape)
-        cout = np.zeros(p_start.shape)
-        cin[1:] = min_time(prev_p, prev_v, p_start[1:], v_start[1:], V, A)
-        cout[:-1] = min_time(p_end[:-1], v_end[:-1], next_p, next_v, V, A)
-        return cin, cout
-
-    r = lambda x: x.reshape((n, C, N) + x.shape[2:])  # noqa: E731
-    kc = terms(cur.p_start, cur.v_start, cur.p_end, cur.v_end, False) + _parts(cur, n)
-    rc = PairSet(**{k: r(v) for k, v in vars(cand).items()})
-    kk = terms(rc.p_start, rc.v_start, rc.p_end, rc.v_end, True) + _parts(rc, n)
-    return kc, kk, rc
+    cin[1:] = min_time(e(cur.p_end[:-1]), e(cur.v_end[:-1]), rc.p_start[1:], rc.v_start[1:], V, A)
+    cout[:-1] = min_time(rc.p_end[:-1], rc.v_end[:-1], e(cur.p_start[1:]), e(cur.v_start[1:]), V, A)
+    return (cin, cout) + _parts(rc, n), rc
 
 
 def _top2_others(st: np.ndarray) -> np.ndarray:
@@ -145,53 +135,44 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
     n, N = cur.dA.shape
     choice = np.full((n, N), -1)
     V, A = fitter.vlim, fitter.alim
+    Ck = C + 1  # the kept pair is judged as candidate C, in the same arrays
     sweeps = 1 if mode == "unconstrained" else N
+    zero = np.zeros((1, N))
+    has_prev = (np.arange(n) > 0)[:, None, None]
+    has_next = (np.arange(n) < n - 1)[:, None, None]
     for _ in range(sweeps):
         changed = False
         for parity in (0, 1):
             on_parity = (np.arange(n) % 2 == parity)[:, None]
-            kc, kk, rc = _neighbour_terms(fitter, cur, cand, C)
-            cin, cout, bef, aft = kc
-            kin, kout, kbef, kaft = kk
+            allc = _concat_columns([cand, cur])
+            (kin, kout, kbef, kaft), rc = _neighbour_terms(fitter, cur, allc, Ck)
             if mode == "unconstrained":
-                lc = cin + cur.duration + cout
                 lk = kin + rc.duration + kout
-                best = np.argmin(lk, axis=1)
-                lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-                better = lbest < lc - 1e-12 * (1.0 + lc)
             else:
-                st = aft[:-1] + cout[:-1] + bef[1:]  # (n-1, N) current shortest stretches
+                # stretch k of joint j = after(k) + connection k + before(k+1), kept pairs
+                st = kaft[:-1, C] + kout[:-1, C] + kbef[1:, C]  # (n-1, N)
                 oth = _top2_others(st)
-                zero = np.zeros((1, N))
-                prev_o = np.vstack([zero, oth])  # S_{k-1} of the other joints, for pair k
-                next_o = np.vstack([oth, zero])
-                aprev = np.vstack([zero, aft[:-1]])
-                bnext = np.vstack([bef[1:], zero])
-                pe_prev = np.vstack([zero, cur.p_end[:-1]])
-                ve_prev = np.vstack([zero, cur.v_end[:-1]])
-                ps_next = np.vstack([cur.p_start[1:], zero])
-                vs_next = np.vstack([cur.v_start[1:], zero])
-                has_prev = (np.arange(n) > 0)[:, None]
-                has_next = (np.arange(n) < n - 1)[:, None]
                 e = lambda x: x[:, None, :]  # noqa: E731
-
-                def exact(ps, vs, pe, ve, cin_, cout_, bef_, aft_, x=lambda y: y):
-                    fp = x(aprev) + bef_
-                    tp = next_feasible_vec(np.maximum(x(prev_o), fp + cin_) - fp, x(pe_prev), x(ve_prev), ps, vs,
-                                           V, A)
-                    fn = aft_ + x(bnext)
-                    tn = next_feasible_vec(np.maximum(x(next_o), fn + cout_) - fn, pe, ve, x(ps_next),
-                                           x(vs_next), V, A)
-                    return (np.where(x(has_prev), np.maximum(x(prev_o), fp + tp), 0.0)
-                            + np.where(x(has_next), np.maximum(x(next_o), fn + tn), 0.0))
-
-                lc = exact(cur.p_start, cur.v_start, cur.p_end, cur.v_end, cin, cout, bef, aft)
-                lk = exact(rc.p_start, rc.v_start, rc.p_end, rc.v_end, kin, kout, kbef, kaft, x=e)
-                best = np.argmin(lk, axis=1)
-                lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-                gain = np.where(active[None, :], lc - lbest, -np.inf)
+                prev_o, next_o = e(np.vstack([zero, oth])), e(np.vstack([oth, zero]))
+                aprev = e(np.vstack([zero, kaft[:-1, C]]))
+                bnext = e(np.vstack([kbef[1:, C], zero]))
+                fp = aprev + kbef
+                tp = next_feasible_vec(np.maximum(prev_o, fp + kin) - fp, e(np.vstack([zero, cur.p_end[:-1]])),
+                                       e(np.vstack([zero, cur.v_end[:-1]])), rc.p_start, rc.v_start, V, A)
+                fn = kaft + bnext
+                tn = next_feasible_vec(np.maximum(next_o, fn + kout) - fn, rc.p_end, rc.v_end,
+                                       e(np.vstack([cur.p_start[1:], zero])), e(np.vstack([cur.v_start[1:], zero])),
+                                       V, A)
+                lk = (np.where(has_prev, np.maximum(prev_o, fp + tp), 0.0)
+                      + np.where(has_next, np.maximum(next_o, fn + tn), 0.0))
+            lc = lk[:, C]
+            best = np.argmin(lk[:, :C], axis=1)
+            lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
+            better = lbest < lc - 1e-12 * (1.0 + lc)
+            if mode != "unconstrained":
+                gain = np.where(active[None, :] & better, lc - lbest, -np.inf)
                 jbest = np.argmax(gain, axis=1)
-                better = (np.arange(N)[None, :] == jbest[:, None]) & (lbest < lc - 1e-12 * (1.0 + lc))
+                better &= np.arange(N)[None, :] == jbest[:, None]
             better &= on_parity & active[None, :]
             if not better.any():
                 continue
