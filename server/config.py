@@ -1,0 +1,53 @@
+"""Settings of the service, read from the environment (prefix ``OCQS_``).
+
+Every setting has a safe default: the service binds the loopback address and keeps every
+queue, buffer and store bounded. ``OCQS_CORS_ORIGINS`` takes a comma-separated list (or a
+JSON list).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+
+def _default_workers() -> int:
+    # Planning is CPU-bound Python + numpy; more threads than cores only adds GIL contention.
+    return max(1, min(4, os.cpu_count() or 1))
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="OCQS_", extra="ignore")
+
+    host: str = Field("127.0.0.1", description="address `ocqs serve` binds")
+    port: int = Field(8000, ge=0, le=65535, description="port `ocqs serve` binds")
+    viewer: bool = Field(False, description="serve the browser viewer (built separately)")
+    viewer_port: int = Field(8080, ge=0, le=65535, description="port of the browser viewer")
+    max_request_bytes: int = Field(1 << 20, gt=0, description="largest accepted request body (bytes); more is 413")
+    plan_time_budget: float = Field(30.0, gt=0, description="seconds one plan may compute before the client gets 503")
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list,
+                                                         description="origins allowed by CORS (none by default)")
+    planning_workers: int = Field(default_factory=_default_workers, ge=1, le=64,
+                                  description="threads that compute plans")
+    max_queued_plans: int = Field(512, ge=0, description="requests that may wait for a planning thread; more is 503")
+    queue_timeout: float = Field(120.0, gt=0, description="seconds a request may wait for a planning thread; then 503")
+    stored_plans: int = Field(32, ge=0, description="recent plans kept in memory for GET /plans/{id}")
+    stored_plans_bytes: int = Field(256 << 20, ge=0, description="memory bound of the kept plans (bytes of JSON)")
+    max_samples: int = Field(100_000, gt=0,
+                             description="largest number of samples (total_time * sample_rate) a response may carry")
+    log_level: str = Field("info", description="uvicorn's log level")
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _split_origins(cls, v):
+        if isinstance(v, str):
+            v = v.strip()
+            if v.startswith("["):
+                import json
+
+                return json.loads(v)
+            return [o.strip() for o in v.split(",") if o.strip()]
+        return v

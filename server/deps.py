@@ -1,0 +1,28 @@
+"""Dependencies: the state the lifespan made, taken from the app (no module globals)."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import Depends, Request
+
+from .config import Settings
+from .services.planning import PlanningPool
+from .services.store import PlanStore
+
+
+def get_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_pool(request: Request) -> PlanningPool:
+    return request.app.state.pool
+
+
+def get_store(request: Request) -> PlanStore:
+    return request.app.state.store
+
+
+SettingsDep = Annotated[Settings, Depends(get_settings)]
+PoolDep = Annotated[PlanningPool, Depends(get_pool)]
+StoreDep = Annotated[PlanStore, Depends(get_store)]

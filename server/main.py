@@ -1,0 +1,72 @@
+"""The app factory, its lifespan, and ``serve`` (what ``ocqs serve`` runs)."""
+
+from __future__ import annotations
+
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+from fastapi.middleware.cors import CORSMiddleware
+
+from planner.robots import get_robot, robot_names
+
+from . import __version__, errors
+from .config import Settings
+from .middleware import BodySizeLimit, ErrorGuard
+from .routers import health, plan, plans, robots
+from .services.planning import PlanningPool
+from .services.store import PlanStore
+
+log = logging.getLogger("ocqs.server")
+
+DESCRIPTION = """Minimum-time joint trajectories through via-points under position, velocity,
+acceleration and jerk limits (OCQS, Zalzala & Morris 1988), each verified against every limit.
+The request example is the report's PUMA 600 case."""
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The application; ``settings`` default to the environment (``OCQS_*``)."""
+    settings = settings or Settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        # Robots of example-robot-data are read from their URDF on first use: do it now, not
+        # while validating the first request on the event loop.
+        for name in robot_names():
+            try:
+                get_robot(name)
+            except Exception:  # a broken robot model must not stop the others from being served
+                log.exception("cannot load robot %r", name)
+        app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
+                                      settings.max_queued_plans, settings.queue_timeout)
+        app.state.store = PlanStore(settings.stored_plans, settings.stored_plans_bytes)
+        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes", __version__,
+                 settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes)
+        try:
+            yield
+        finally:
+            app.state.pool.shutdown()
+
+    app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
+    app.state.settings = settings
+    errors.install(app)
+    for module in (plan, plans, robots, health):
+        app.include_router(module.router)
+    # Added innermost first: ErrorGuard wraps everything, CORS headers go on 413s too.
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    if settings.cors_origins:
+        app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
+                           allow_headers=["*"], expose_headers=["X-Plan-Id"])
+    app.add_middleware(ErrorGuard)
+    return app
+
+
+def serve(host: str | None = None, port: int | None = None) -> int:
+    """Run the service with uvicorn (blocks); host and port override the settings."""
+    import uvicorn
+
+    settings = Settings()
+    updates = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
+    settings = settings.model_copy(update=updates)
+    uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
+    return 0

@@ -1,0 +1,52 @@
+"""``POST /plan``: the wire contract of ``docs/api-contract.md`` (version 1)."""
+
+from __future__ import annotations
+
+import uuid
+from typing import Annotated
+
+from fastapi import APIRouter, Body, Response
+
+from planner.schema import PUMA_EXAMPLE, PlanRequest
+
+from ..deps import PoolDep, SettingsDep, StoreDep
+from ..schemas import ErrorMessage, PlanResult, ValidationErrors
+from ..services.planning import compute_plan
+
+router = APIRouter(tags=["planning"])
+
+_EXAMPLES = {
+    "puma600_report": {
+        "summary": "PUMA 600, the report's case",
+        "description": "Zalzala & Morris (1988): Table 1 via-points, Table 2 limits, constrained mode, search on.",
+        "value": PUMA_EXAMPLE,
+    }
+}
+
+
+@router.post(
+    "/plan",
+    response_model=PlanResult,
+    summary="Plan a minimum-time trajectory through the via-points",
+    responses={
+        200: {"description": "The plan, verified (see report.checks)",
+              "headers": {"X-Plan-Id": {"description": "id of the kept plan: GET /plans/{id}",
+                                        "schema": {"type": "string"}}}},
+        413: {"model": ErrorMessage, "description": "The request body is over the size limit"},
+        422: {"model": ValidationErrors | ErrorMessage,
+              "description": "Malformed request (a detail list naming each field) or infeasible problem "
+                             "(a detail message)"},
+        503: {"model": ErrorMessage, "description": "Planning took longer than the time budget, or the server is busy",
+              "headers": {"Retry-After": {"description": "seconds", "schema": {"type": "string"}}}},
+    },
+)
+async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)], pool: PoolDep, store: StoreDep,
+                    settings: SettingsDep) -> Response:
+    """Plan, verify and return the trajectory. The response is the contract's `PlanResponse`
+    plus the `id` under which the plan is kept (also in the `X-Plan-Id` header)."""
+    plan_id = uuid.uuid4().hex
+    stored = await pool.run(compute_plan, req, plan_id, settings.max_samples)
+    store.put(stored)
+    # The JSON was made in the planning thread; return it as it is.
+    return Response(stored.body, media_type="application/json",
+                    headers={"X-Plan-Id": plan_id, "Location": f"/plans/{plan_id}"})
