@@ -69,6 +69,13 @@ def cmd_plan(args) -> int:
     return 0 if resp.report.checks.ok else 1
 
 
+def cmd_serve(args) -> int:
+    # Imported here so that the planner library itself never imports the web stack.
+    from server import serve
+
+    return serve(host=args.host, port=args.port)
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ocqs", description="Minimum-time joint trajectories (OCQS), verified.")
     sub = p.add_subparsers(dest="command", required=True)
@@ -77,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--table", action="store_true", help="print the Table 3 bookkeeping instead of JSON")
     pl.add_argument("--compact", action="store_true", help="JSON on one line")
     pl.set_defaults(func=cmd_plan)
+    sv = sub.add_parser("serve", help="run the HTTP service (POST /plan) with uvicorn")
+    sv.add_argument("--host", default=None, help="address to bind (default: OCQS_HOST, else 127.0.0.1)")
+    sv.add_argument("--port", type=int, default=None, help="port to bind (default: OCQS_PORT, else 8000)")
+    sv.set_defaults(func=cmd_serve)
     return p
 
 
