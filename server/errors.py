@@ -7,6 +7,9 @@
 - :class:`planner.errors.PlannerError` (an infeasible or invalid problem found while
   planning): 422 with ``{"detail": message}``.
 - the planning pool's timeout and busy errors: 503 with ``{"detail": message}``.
+- a body FastAPI cannot even decode (not UTF-8, nested too deep for the JSON parser):
+  FastAPI answers 400; the contract wants 422 for every malformed request, so it is a 422
+  ``json_invalid`` at ``["body"]``.
 """
 
 from __future__ import annotations
@@ -15,8 +18,10 @@ import math
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException
 
 from planner.errors import PlannerError
 
@@ -58,6 +63,15 @@ async def validation_error(request: Request, exc: RequestValidationError) -> JSO
     return JSONResponse({"detail": [clean_validation_error(e) for e in exc.errors()]}, 422)
 
 
+async def http_error(request: Request, exc: HTTPException):
+    cause = exc.__cause__
+    if exc.status_code == 400 and isinstance(cause, (ValueError, RecursionError)):
+        why = "nested too deeply" if isinstance(cause, RecursionError) else str(cause)[:_MAX_ECHO]
+        return JSONResponse({"detail": [{"type": "json_invalid", "loc": ["body"],
+                                         "msg": f"the body cannot be read as JSON: {why}"}]}, 422)
+    return await http_exception_handler(request, exc)
+
+
 async def planner_error(request: Request, exc: PlannerError) -> JSONResponse:
     return JSONResponse({"detail": str(exc)}, 422)
 
@@ -68,6 +82,7 @@ async def planning_unavailable(request: Request, exc: Exception) -> JSONResponse
 
 def install(app: FastAPI) -> None:
     app.add_exception_handler(RequestValidationError, validation_error)
+    app.add_exception_handler(HTTPException, http_error)
     app.add_exception_handler(PlannerError, planner_error)
     app.add_exception_handler(PlanningTimeout, planning_unavailable)
     app.add_exception_handler(ServerBusy, planning_unavailable)

@@ -290,6 +290,20 @@ async def test_malformed_json_is_422(client):
 
 
 @pytest.mark.anyio
+async def test_a_body_that_is_not_utf8_is_422(client):
+    resp = await client.post("/plan", content=b'{"robot": "\xff\xfe"}', headers={"content-type": "application/json"})
+    assert_names_field(resp, status=422)
+    assert resp.json()["detail"][0]["type"] == "json_invalid"
+
+
+@pytest.mark.anyio
+async def test_json_nested_too_deeply_is_422(client):
+    resp = await client.post("/plan", content=b"[" * 100_000, headers={"content-type": "application/json"})
+    assert resp.status_code == 422, resp.text
+    assert resp.json()["detail"][0]["type"] == "json_invalid"
+
+
+@pytest.mark.anyio
 async def test_a_problem_the_planner_refuses_is_422_with_its_message(client):
     resp = await client.post("/plan", json=puma(via_points=[[10, 15, 45, 5, 10, 6]] * 3))
     assert resp.status_code == 422
