@@ -25,7 +25,7 @@ from starlette.exceptions import HTTPException
 
 from planner.errors import PlannerError
 
-from .services.planning import PlanningTimeout, ServerBusy
+from .services.planning import ClientGone, PlanningTimeout, ServerBusy
 
 _MAX_ECHO = 200  # characters of an offending string echoed back
 
@@ -86,3 +86,4 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(PlannerError, planner_error)
     app.add_exception_handler(PlanningTimeout, planning_unavailable)
     app.add_exception_handler(ServerBusy, planning_unavailable)
+    app.add_exception_handler(ClientGone, planning_unavailable)  # nobody is left to read it

@@ -407,6 +407,21 @@ async def test_a_full_queue_is_503_at_once(gated_planning):
 
 
 @pytest.mark.anyio
+async def test_a_client_gone_before_its_turn_costs_no_plan():
+    pool = planning.PlanningPool(workers=1, budget=5, max_waiting=4, queue_timeout=5)
+    calls = []
+
+    async def gone():
+        return True
+
+    with pytest.raises(planning.ClientGone):
+        await pool.run(calls.append, "planned", gone=gone)
+    assert calls == [] and pool.running == 0
+    assert await pool.run(len, "thread freed") == 12  # the slot was given back
+    pool.shutdown()
+
+
+@pytest.mark.anyio
 async def test_an_unexpected_error_is_a_clean_500(monkeypatch, caplog):
     def broken(problem):
         raise RuntimeError("secret internals")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import uuid
 from typing import Annotated
 
-from fastapi import APIRouter, Body, Response
+from fastapi import APIRouter, Body, Request, Response
 
 from planner.schema import PUMA_EXAMPLE, PlanRequest
 
@@ -40,12 +40,12 @@ _EXAMPLES = {
               "headers": {"Retry-After": {"description": "seconds", "schema": {"type": "string"}}}},
     },
 )
-async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)], pool: PoolDep, store: StoreDep,
-                    settings: SettingsDep) -> Response:
+async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)], request: Request, pool: PoolDep,
+                    store: StoreDep, settings: SettingsDep) -> Response:
     """Plan, verify and return the trajectory. The response is the contract's `PlanResponse`
     plus the `id` under which the plan is kept (also in the `X-Plan-Id` header)."""
     plan_id = uuid.uuid4().hex
-    stored = await pool.run(compute_plan, req, plan_id, settings.max_samples)
+    stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
     store.put(stored)
     # The JSON was made in the planning thread; return it as it is.
     return Response(stored.body, media_type="application/json",

@@ -20,7 +20,7 @@ import asyncio
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from concurrent.futures import Future
 from typing import TypeVar
 
@@ -72,6 +72,10 @@ class _Workers:
             self._queue.put(None)
 
 
+class ClientGone(Exception):
+    """The client disconnected while its request waited for a thread: nothing to plan for."""
+
+
 class PlanningPool:
     def __init__(self, workers: int, budget: float, max_waiting: int, queue_timeout: float):
         self.workers = workers
@@ -83,8 +87,12 @@ class PlanningPool:
         self._workers = _Workers(workers, "ocqs-plan")
         self._slots = asyncio.Semaphore(workers)
 
-    async def run(self, fn: Callable[..., T], *args) -> T:
-        """``fn(*args)`` in a planning thread; raises PlanningTimeout or ServerBusy (503)."""
+    async def run(self, fn: Callable[..., T], *args, gone: Callable[[], Awaitable[bool]] | None = None) -> T:
+        """``fn(*args)`` in a planning thread; raises PlanningTimeout or ServerBusy (503).
+
+        ``gone()`` is asked once a thread is free: a client that gave up while waiting
+        (ClientGone) does not cost a plan.
+        """
         if self._slots.locked() and self.waiting >= self.max_waiting:
             raise ServerBusy(f"{self.waiting} requests are already waiting for a planning thread; retry later")
         self.waiting += 1
@@ -96,6 +104,8 @@ class PlanningPool:
             self.waiting -= 1
         loop = asyncio.get_running_loop()
         try:
+            if gone is not None and await gone():
+                raise ClientGone()
             cfut = self._workers.submit(fn, *args)
         except BaseException:
             self._slots.release()
@@ -150,4 +160,4 @@ def compute_plan(req: PlanRequest, plan_id: str, max_samples: int) -> StoredPlan
     return StoredPlan(summary=summary, body=out.model_dump_json().encode())
 
 
-__all__ = ["PlanningPool", "PlanningTimeout", "ServerBusy", "compute_plan"]
+__all__ = ["ClientGone", "PlanningPool", "PlanningTimeout", "ServerBusy", "compute_plan"]
