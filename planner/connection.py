@@ -193,12 +193,12 @@ def _roots_dmax_vec(D, va, vb, V, A):
     return out
 
 
-def next_feasible_vec(T, pa, va, pb, vb, V, A):
+def next_feasible_vec(T, pa, va, pb, vb, V, A, tmin=None):
     """Vectorised :func:`next_feasible`. Most durations are feasible as asked; only the
     others are tested against the candidates (the roots of Dmax = D and Dmin = D), in one
     stacked call."""
     T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
-    T = np.maximum(T, min_time(pa, va, pb, vb, V, A))
+    T = np.maximum(T, min_time(pa, va, pb, vb, V, A) if tmin is None else tmin)
     ok = is_feasible(T, pa, va, pb, vb, V, A)
     if ok.all():
         return T

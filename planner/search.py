@@ -22,7 +22,7 @@ All joints are searched at once (columns of one spline solve) with their own pha
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -94,21 +94,6 @@ def _parts(ps: PairSet, n: int):
     return before, after
 
 
-def _neighbour_terms(fitter: Fitter, cur: PairSet, cand: PairSet, C: int):
-    """For C candidates (n, C, N): the shortest connection from the kept previous pair and
-    to the kept next pair (0 where there is none), and the time before and after the
-    via-point. Returns (cin, cout, before, after) and the candidates reshaped."""
-    n, N = cur.dA.shape
-    rc = PairSet(**{k: v.reshape((n, C, N) + v.shape[2:]) for k, v in vars(cand).items()})
-    e = lambda x: x[:, None]  # noqa: E731
-    cin = np.zeros((n, C, N))
-    cout = np.zeros((n, C, N))
-    V, A = fitter.vlim, fitter.alim
-    cin[1:] = min_time(e(cur.p_end[:-1]), e(cur.v_end[:-1]), rc.p_start[1:], rc.v_start[1:], V, A)
-    cout[:-1] = min_time(rc.p_end[:-1], rc.v_end[:-1], e(cur.p_start[1:]), e(cur.v_start[1:]), V, A)
-    return (cin, cout) + _parts(rc, n), rc
-
-
 def _top2_others(st: np.ndarray) -> np.ndarray:
     """For every column j, the row-wise maximum over the other columns."""
     N = st.shape[1]
@@ -122,69 +107,84 @@ def _top2_others(st: np.ndarray) -> np.ndarray:
 
 def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
-    pair's neighbours are fixed while it is judged).
+    pair's neighbours are fixed while it is judged; only the pairs of one parity are
+    evaluated at a time).
 
     Unconstrained mode judges a pair by its joint's own time: connection before + pair +
     connection after. Constrained mode judges it by the synchronised time of the two
     stretches it belongs to, S_{k-1} + S_k, where S is the slowest joint's stretch and
     the joint's own stretch is taken at its next feasible duration (a fixed-duration
     connection can have a gap); there one joint per pair changes at a time (the one that
-    gains most), repeated while anything improves, so the others' stretches stay fixed.
+    gains most), in two sweeps, so the others' stretches stay fixed while it is judged.
+    The kept pair is judged as one more candidate (index C) in the same arrays; joints
+    whose search has ended (``active`` False) keep their pairs.
     Returns the new kept pairs and the chosen candidate index (n, N), -1 where kept.
     """
     n, N = cur.dA.shape
     choice = np.full((n, N), -1)
     V, A = fitter.vlim, fitter.alim
-    Ck = C + 1  # the kept pair is judged as candidate C, in the same arrays
-    sweeps = 1 if mode == "unconstrained" else N
-    zero = np.zeros((1, N))
-    has_prev = (np.arange(n) > 0)[:, None, None]
-    has_next = (np.arange(n) < n - 1)[:, None, None]
+    Ck = C + 1
+    names = [f.name for f in fields(PairSet)]
+    kept = {k: getattr(cur, k).copy() for k in names}
+    cnd = {k: getattr(cand, k) for k in names}
+    sweeps = 1 if mode == "unconstrained" else 2
     for _ in range(sweeps):
         changed = False
         for parity in (0, 1):
-            on_parity = (np.arange(n) % 2 == parity)[:, None]
-            allc = _concat_columns([cand, cur])
-            (kin, kout, kbef, kaft), rc = _neighbour_terms(fitter, cur, allc, Ck)
+            ks = np.arange(parity, n, 2)
+            if ks.size == 0:
+                continue
+            kp, kn = np.maximum(ks - 1, 0), np.minimum(ks + 1, n - 1)
+            has_prev = (ks > 0)[:, None, None]
+            has_next = (ks < n - 1)[:, None, None]
+            # candidates of these pairs, the kept pair last: (len(ks), Ck, N)
+            rc = {k: np.concatenate([cnd[k][ks], kept[k][ks]], axis=1).reshape((len(ks), Ck, N) + cnd[k].shape[2:])
+                  for k in names}
+            e = lambda x: x[:, None, :]  # noqa: E731
+            dur = rc["dA"] + rc["dB"]
+            first, last = (ks == 0)[:, None, None], (ks == n - 1)[:, None, None]
+            kbef = np.where(first, 0.0, np.where(last, dur, rc["dA"]))
+            kaft = np.where(first, dur, np.where(last, 0.0, rc["dB"]))
+            kin = min_time(e(kept["p_end"][kp]), e(kept["v_end"][kp]), rc["p_start"], rc["v_start"], V, A)
+            kout = min_time(rc["p_end"], rc["v_end"], e(kept["p_start"][kn]), e(kept["v_start"][kn]), V, A)
             if mode == "unconstrained":
-                lk = kin + rc.duration + kout
+                lk = np.where(has_prev, kin, 0.0) + dur + np.where(has_next, kout, 0.0)
             else:
-                # stretch k of joint j = after(k) + connection k + before(k+1), kept pairs
-                st = kaft[:-1, C] + kout[:-1, C] + kbef[1:, C]  # (n-1, N)
-                oth = _top2_others(st)
-                e = lambda x: x[:, None, :]  # noqa: E731
-                prev_o, next_o = e(np.vstack([zero, oth])), e(np.vstack([oth, zero]))
-                aprev = e(np.vstack([zero, kaft[:-1, C]]))
-                bnext = e(np.vstack([kbef[1:, C], zero]))
-                fp = aprev + kbef
-                tp = next_feasible_vec(np.maximum(prev_o, fp + kin) - fp, e(np.vstack([zero, cur.p_end[:-1]])),
-                                       e(np.vstack([zero, cur.v_end[:-1]])), rc.p_start, rc.v_start, V, A)
-                fn = kaft + bnext
-                tn = next_feasible_vec(np.maximum(next_o, fn + kout) - fn, rc.p_end, rc.v_end,
-                                       e(np.vstack([cur.p_start[1:], zero])), e(np.vstack([cur.v_start[1:], zero])),
-                                       V, A)
+                kd = kept["dA"] + kept["dB"]
+                bef = np.where(np.arange(n)[:, None] == 0, 0.0, np.where(np.arange(n)[:, None] == n - 1, kd, kept["dA"]))
+                aft = np.where(np.arange(n)[:, None] == 0, kd, np.where(np.arange(n)[:, None] == n - 1, 0.0, kept["dB"]))
+                conn = min_time(kept["p_end"][:-1], kept["v_end"][:-1], kept["p_start"][1:], kept["v_start"][1:], V, A)
+                oth = _top2_others(aft[:-1] + conn + bef[1:])  # (n-1, N)
+                prev_o = e(oth[np.maximum(ks - 1, 0)])
+                next_o = e(oth[np.minimum(ks, n - 2)])
+                fp = e(aft[kp]) + kbef
+                tp = next_feasible_vec(np.maximum(prev_o, fp + kin) - fp, e(kept["p_end"][kp]), e(kept["v_end"][kp]),
+                                       rc["p_start"], rc["v_start"], V, A, tmin=kin)
+                fn = kaft + e(bef[kn])
+                tn = next_feasible_vec(np.maximum(next_o, fn + kout) - fn, rc["p_end"], rc["v_end"],
+                                       e(kept["p_start"][kn]), e(kept["v_start"][kn]), V, A, tmin=kout)
                 lk = (np.where(has_prev, np.maximum(prev_o, fp + tp), 0.0)
                       + np.where(has_next, np.maximum(next_o, fn + tn), 0.0))
             lc = lk[:, C]
             best = np.argmin(lk[:, :C], axis=1)
             lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-            better = lbest < lc - 1e-12 * (1.0 + lc)
+            better = (lbest < lc - 1e-12 * (1.0 + lc)) & active[None, :]
             if mode != "unconstrained":
-                gain = np.where(active[None, :] & better, lc - lbest, -np.inf)
-                jbest = np.argmax(gain, axis=1)
-                better &= np.arange(N)[None, :] == jbest[:, None]
-            better &= on_parity & active[None, :]
+                gain = np.where(better, lc - lbest, -np.inf)
+                better &= np.arange(N)[None, :] == np.argmax(gain, axis=1)[:, None]
             if not better.any():
                 continue
             changed = True
-            colidx = best * N + np.arange(N)[None, :]
-            picked = PairSet(**{k: np.take_along_axis(v, colidx if v.ndim == 2 else colidx[..., None], axis=1)
-                                for k, v in vars(cand).items()})
-            cur = cur.select(better, picked)
-            choice = np.where(better, best, choice)
+            for k in names:
+                v = rc[k]
+                idx = best[:, None, :] if v.ndim == 3 else best[:, None, :, None]
+                picked = np.take_along_axis(v, idx, axis=1)[:, 0]
+                m = better if v.ndim == 3 else better[..., None]
+                kept[k][ks] = np.where(m, picked, kept[k][ks])
+            choice[ks] = np.where(better, best, choice[ks])
         if not changed:
             break
-    return cur, choice
+    return PairSet(**kept), choice
 
 
 def synchronised_total(fitter: Fitter, pairs: PairSet) -> float:
@@ -251,7 +251,10 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         exchanged = (choice >= 0).any(axis=0) & active
         total = np.where(active, new_total, total)
         u = np.where(exchanged, u + 1, u)
-        end_phase = active & (~exchanged | (u * step > span))
+        # The first phase of a round may go as far as the joint's range; a later phase
+        # refines between two increments of the one before (eq. 47), so 10 steps of it.
+        u_max = np.where(step >= theta_div, span / step, 10.0)
+        end_phase = active & (~exchanged | (u > u_max))
         for j in np.flatnonzero(end_phase):
             phases[j] += 1
             gain = phase_start[j] - total[j]
