@@ -447,6 +447,7 @@ async def test_cors_allows_the_configured_origins_only():
 
 
 def test_settings_come_from_the_environment(monkeypatch):
+    monkeypatch.delenv("OCQS_HOST", raising=False)
     monkeypatch.setenv("OCQS_PORT", "9123")
     monkeypatch.setenv("OCQS_VIEWER", "true")
     monkeypatch.setenv("OCQS_VIEWER_PORT", "9124")
