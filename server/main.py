@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from contextlib import asynccontextmanager
 
@@ -9,6 +10,7 @@ from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 
 from planner.robots import get_robot, robot_names
+from planner.schema import PUMA_EXAMPLE
 
 from . import __version__, errors
 from .config import Settings
@@ -58,7 +60,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["*"], expose_headers=["X-Plan-Id"])
     app.add_middleware(ErrorGuard)
+    app.openapi = lambda: _openapi_with_the_example(app)
     return app
+
+
+def _openapi_with_the_example(app: FastAPI) -> dict:
+    """FastAPI's document, with the request example exactly as the contract writes it: FastAPI
+    leaves null members out of the document, and the report's case has ``"intervals": null``."""
+    if app.openapi_schema is None:
+        doc = FastAPI.openapi(app)
+        media = doc["paths"]["/plan"]["post"]["requestBody"]["content"]["application/json"]
+        media["examples"]["puma600_report"]["value"] = json.loads(json.dumps(PUMA_EXAMPLE))
+        app.openapi_schema = doc
+    return app.openapi_schema
 
 
 def serve(host: str | None = None, port: int | None = None) -> int:

@@ -181,9 +181,7 @@ async def test_kept_plans_are_bounded_oldest_dropped_first():
 async def test_openapi_describes_plan_with_the_report_example(client):
     spec = (await client.get("/openapi.json")).json()
     body = spec["paths"]["/plan"]["post"]["requestBody"]["content"]["application/json"]
-    # FastAPI leaves null members out of the OpenAPI document ("intervals": null, the default).
-    example = {k: v for k, v in PUMA_EXAMPLE.items() if v is not None}
-    assert body["examples"]["puma600_report"]["value"] == json.loads(json.dumps(example))
+    assert body["examples"]["puma600_report"]["value"] == json.loads(json.dumps(PUMA_EXAMPLE))
     assert body["schema"]["$ref"].endswith("/PlanRequest")
     responses = spec["paths"]["/plan"]["post"]["responses"]
     assert {"200", "413", "422", "503"} <= set(responses)
