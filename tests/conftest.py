@@ -1,0 +1,113 @@
+"""Shared fixtures and helpers: the report's PUMA 600 case and the verifier gate.
+
+Every plan a test makes goes through :func:`assert_verified` (house style), which checks the
+plan's own verification and, independently, runs :func:`planner.verify.verify` again on the
+trajectory, so a plan that skipped or short-circuited its verification cannot pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from planner.plan import plan
+from planner.problem import Limits, Problem, SearchOptions
+from planner.robots import PUMA600
+from planner.verify import verify
+
+# Report, Table 1: via-points (deg), rows are via-points, columns joints 1-6.
+PUMA_VIA_DEG = [
+    [10, 15, 45, 5, 10, 6],
+    [60, 25, 180, 20, 30, 40],
+    [75, 30, 200, 60, -40, 80],
+    [130, -45, 120, 110, -60, 70],
+    [110, -55, 15, 20, 10, -10],
+    [100, -70, -10, 60, 50, 10],
+    [-10, -10, 100, -100, -40, 30],
+    [-50, 10, 50, -30, 10, 20],
+]
+# Report, Table 2: limits in deg/s, deg/s^2, deg/s^3.
+PUMA_VELOCITY_DEG = [100, 95, 100, 150, 130, 110]
+PUMA_ACCELERATION_DEG = [45, 40, 75, 70, 90, 80]
+PUMA_JERK_DEG = [60, 60, 55, 70, 75, 70]
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: a bigger variant of a randomised test (deselect with -m 'not slow')")
+
+
+def puma_limits() -> Limits:
+    """A fresh Limits of the report's case (Problem mutates the Limits it is given)."""
+    return Limits(
+        velocity=np.deg2rad(PUMA_VELOCITY_DEG),
+        acceleration=np.deg2rad(PUMA_ACCELERATION_DEG),
+        jerk=np.deg2rad(PUMA_JERK_DEG),
+        lower=PUMA600.lower.copy(),
+        upper=PUMA600.upper.copy(),
+    )
+
+
+def puma_problem(mode: str = "constrained", search: bool = True, **kw) -> Problem:
+    return Problem(
+        via_points=np.deg2rad(PUMA_VIA_DEG),
+        limits=puma_limits(),
+        mode=mode,
+        search=SearchOptions(enabled=search),
+        **kw,
+    )
+
+
+def limits(N: int, velocity=1.0, acceleration=1.0, jerk=1.0, lower=-10.0, upper=10.0) -> Limits:
+    """Limits with the same value for every joint (scalars broadcast) or per joint."""
+    full = lambda x: np.broadcast_to(np.asarray(x, float), (N,)).copy()  # noqa: E731
+    return Limits(velocity=full(velocity), acceleration=full(acceleration), jerk=full(jerk),
+                  lower=full(lower), upper=full(upper))
+
+
+def problem(via, mode="constrained", search=True, intervals=None, **limit_kw) -> Problem:
+    via = np.asarray(via, float)
+    if via.ndim == 1:
+        via = via[:, None]
+    return Problem(via_points=via, limits=limits(via.shape[1], **limit_kw), intervals=intervals,
+                   mode=mode, search=SearchOptions(enabled=search))
+
+
+def assert_verified(p):
+    """The plan passes its verifier, an independent re-run of the verifier, and is finite."""
+    v = p.verification
+    assert v.ok, "planner's verification failed:\n  " + "\n  ".join(v.violations)
+    again = verify(p.trajectory, p.problem)
+    assert again.ok, "re-verification failed:\n  " + "\n  ".join(again.violations)
+    assert np.isfinite(p.total_time) and p.total_time > 0, f"total_time = {p.total_time}"
+    for b, c in zip(p.trajectory.breaks, p.trajectory.coeffs):
+        assert np.isfinite(b).all() and np.isfinite(c).all(), "non-finite breaks or coefficients"
+    assert np.isfinite(p.trajectory.via_times).all(), "non-finite via_times"
+    assert np.isfinite(p.lower_bound), f"lower_bound = {p.lower_bound}"
+
+
+def plan_verified(prob: Problem):
+    """plan(prob), asserted verified; the plan is returned for further checks."""
+    p = plan(prob)
+    assert_verified(p)
+    return p
+
+
+@pytest.fixture(scope="session")
+def puma_plans():
+    """The report's case planned once per (mode, search) and shared: planning with the
+    search takes about a second. Each plan has been through the verifier gate."""
+    cache = {}
+
+    def get(mode="constrained", search=True):
+        key = (mode, search)
+        if key not in cache:
+            cache[key] = plan_verified(puma_problem(mode, search))
+        return cache[key]
+
+    return get
+
+
+@pytest.fixture
+def puma():
+    """A fresh Problem of the report's case (constrained mode, search on)."""
+    return puma_problem()
