@@ -32,8 +32,21 @@ PUMA_ACCELERATION_DEG = [45, 40, 75, 70, 90, 80]
 PUMA_JERK_DEG = [60, 60, 55, 70, 75, 70]
 
 
+def pytest_addoption(parser):
+    parser.addoption("--runslow", action="store_true", default=False, help="also run tests marked slow")
+
+
 def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: a bigger variant of a randomised test (deselect with -m 'not slow')")
+    config.addinivalue_line("markers", "slow: a bigger variant of a randomised test; runs with --runslow or -m slow")
+
+
+def pytest_collection_modifyitems(config, items):
+    if config.getoption("--runslow") or "slow" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="slow: run with --runslow or -m slow")
+    for item in items:
+        if "slow" in item.keywords:
+            item.add_marker(skip)
 
 
 def puma_limits() -> Limits:
