@@ -59,6 +59,9 @@ class PairSet:
             out[f.name] = np.where(m, b, a)
         return PairSet(**out)
 
+    def take_rows(self, idx) -> "PairSet":
+        return PairSet(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
+
     def take_columns(self, idx) -> "PairSet":
         return PairSet(**{f.name: getattr(self, f.name)[:, idx] for f in fields(self)})
 
@@ -77,23 +80,26 @@ def stop_pairs(via: np.ndarray) -> PairSet:
                    np.full(via.shape, 2), np.ones(via.shape, bool))
 
 
-def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, upper) -> tuple[PairSet, np.ndarray]:
-    """Contract and scale every pair of a fitted layout spline.
+def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, upper,
+                rows: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
+    """Contract and scale the pairs of a fitted layout spline (all, or those in ``rows``).
 
     ``coeffs`` (m-1, K, 4) and ``h`` (m-1,) come from :class:`planner.layout.ClampedSpline`;
-    the limits and bounds broadcast against (K,). Returns the pairs and a validity mask
-    (n, K): False where the kept part leaves the position bounds or is not finite.
+    the limits and bounds broadcast against (K,). Returns the pairs (len(rows), K) and a
+    validity mask: False where the kept part leaves the position bounds or is not finite.
     """
     m1 = coeffs.shape[0]
     n = (m1 + 1) // 3
-    iA = 3 * np.arange(n)
+    rows = np.arange(n) if rows is None else np.asarray(rows)
+    first, last = rows == 0, rows == n - 1
+    iA = 3 * rows
     cA, cB = coeffs[iA], coeffs[iA + 1]
     hA = np.broadcast_to(h[iA][:, None], cA.shape[:-1])
     hB = np.broadcast_to(h[iA + 1][:, None], cB.shape[:-1])
     loA = peak_time(cA, hA, prefer_end=True)
     hiB = peak_time(cB, hB, prefer_end=False)
-    loA[0] = 0.0  # the first pair keeps its start (rest)
-    hiB[n - 1] = hB[n - 1]  # the last pair keeps its end (rest)
+    loA[first] = 0.0  # the first pair keeps its start (rest)
+    hiB[last] = hB[last]  # the last pair keeps its end (rest)
     zero = np.zeros_like(hA)
     K = scale_factor(cA, loA, hA, cB, zero, hiB, vlim, alim, jlim)
     moving = K > 0.0
@@ -109,8 +115,8 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
     bminB, bmaxB = poly.position_range(cB, zero, hiB)
     pmin, pmax = np.minimum(aminA, bminB), np.maximum(amaxA, bmaxB)
     vanished = (dA <= 0.0).astype(int) + (dB <= 0.0).astype(int)
-    vanished[0] = (dB[0] <= 0.0).astype(int)
-    vanished[n - 1] = (dA[n - 1] <= 0.0).astype(int)
+    vanished[first] = (dB[first] <= 0.0).astype(int)
+    vanished[last] = (dA[last] <= 0.0).astype(int)
     pairs = PairSet(kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished,
                     np.zeros(dA.shape, bool))
     tol = 1e-12 * (1.0 + np.abs(upper - lower))

@@ -34,6 +34,7 @@ from .pairs import PairSet, build_pairs, stop_pairs
 N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
 MAX_PHASES = 8
 MAX_ROUNDS = 4
+PATIENCE = 2
 
 
 @dataclass
@@ -61,11 +62,12 @@ class Fitter:
         self.right = 3 * np.arange(n) + 2  # right outer knot of pair k (k <= n-2)
         self.stops = stop_pairs(self.via)
 
-    def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray) -> PairSet:
+    def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray, rows=None) -> PairSet:
         """Pairs of the spline whose pair k has its outer knots shifted by the offsets.
 
-        ``o_same``/``o_apart`` are (n, K), ``cols`` (K,) the joint of every column. Pairs
-        that leave the position bounds are replaced by stop pairs.
+        ``o_same``/``o_apart`` are (n, K), ``cols`` (K,) the joint of every column; only
+        the pairs in ``rows`` are contracted and scaled (all by default). Pairs that leave
+        the position bounds are replaced by stop pairs.
         """
         th = self.base[:, cols].copy()
         th[self.left[1:]] += (o_same - o_apart)[1:]
@@ -74,8 +76,9 @@ class Fitter:
         th = np.clip(th, lo, hi)
         th[self.left[0]] = self.base[self.left[0], cols]
         _, coeffs = self.spline.fit(th)
-        pairs, valid = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi)
-        return pairs.select(~valid, self.stops.take_columns(cols))
+        pairs, valid = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi, rows)
+        stops = self.stops.take_columns(cols)
+        return pairs.select(~valid, stops if rows is None else stops.take_rows(rows))
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
         """Shortest connection between consecutive pairs, (n-1, K)."""
@@ -105,7 +108,7 @@ def _top2_others(st: np.ndarray) -> np.ndarray:
     return np.where(np.arange(N)[None, :] == order[:, -1:], m2, m1)
 
 
-def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str):
+def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str, live, rows):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
     pair's neighbours are fixed while it is judged; only the pairs of one parity are
     evaluated at a time).
@@ -122,6 +125,9 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
     """
     n, N = cur.dA.shape
     choice = np.full((n, N), -1)
+    improvable = np.zeros((n, N), bool)
+    where = np.full(n, -1)
+    where[rows] = np.arange(len(rows))  # position of a pair in the candidate arrays
     V, A = fitter.vlim, fitter.alim
     Ck = C + 1
     names = [f.name for f in fields(PairSet)]
@@ -131,14 +137,14 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
     for _ in range(sweeps):
         changed = False
         for parity in (0, 1):
-            ks = np.arange(parity, n, 2)
+            ks = rows[rows % 2 == parity]
             if ks.size == 0:
                 continue
             kp, kn = np.maximum(ks - 1, 0), np.minimum(ks + 1, n - 1)
             has_prev = (ks > 0)[:, None, None]
             has_next = (ks < n - 1)[:, None, None]
             # candidates of these pairs, the kept pair last: (len(ks), Ck, N)
-            rc = {k: np.concatenate([cnd[k][ks], kept[k][ks]], axis=1).reshape((len(ks), Ck, N) + cnd[k].shape[2:])
+            rc = {k: np.concatenate([cnd[k][where[ks]], kept[k][ks]], axis=1).reshape((len(ks), Ck, N) + cnd[k].shape[2:])
                   for k in names}
             e = lambda x: x[:, None, :]  # noqa: E731
             dur = rc["dA"] + rc["dB"]
@@ -168,7 +174,8 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
             lc = lk[:, C]
             best = np.argmin(lk[:, :C], axis=1)
             lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-            better = (lbest < lc - 1e-12 * (1.0 + lc)) & active[None, :]
+            better = (lbest < lc - 1e-12 * (1.0 + lc)) & active[None, :] & live[ks]
+            improvable[ks] |= better
             if mode != "unconstrained":
                 gain = np.where(better, lc - lbest, -np.inf)
                 better &= np.arange(N)[None, :] == np.argmax(gain, axis=1)[:, None]
@@ -184,7 +191,7 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
             choice[ks] = np.where(better, best, choice[ks])
         if not changed:
             break
-    return PairSet(**kept), choice
+    return PairSet(**kept), choice, improvable
 
 
 def synchronised_total(fitter: Fitter, pairs: PairSet) -> float:
@@ -217,6 +224,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     step = np.full(N, float(theta_div))
     u = np.ones(N)
     active = np.ones(N, bool)
+    live = np.ones((n, N), bool)
+    idle = np.zeros((n, N), int)
     total = progress.copy()
     phase_start = total.copy()
     signs = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], float)  # (same, apart) per direction
@@ -233,14 +242,19 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
             rounds, round_start = rounds + 1, float(total.max())
             active[:] = True
             step[:], u[:] = theta_div, 1
+            live[:] = True
+            idle[:] = 0
             base_same, base_apart = o_same.copy(), o_apart.copy()
             phase_start = total.copy()
         d = (u * step)[None, :]
         cs = np.concatenate([base_same + s[0] * d for s in signs], axis=1)
         ca = np.concatenate([base_apart + s[1] * d for s in signs], axis=1)
-        fitted = fitter.fit(cs, ca, allcols)
-        cand = _concat_columns([fitted, stops])
-        kept, choice = _accept(fitter, kept, cand, C, active, mode)
+        rows = np.flatnonzero((live & active[None, :]).any(axis=1))
+        fitted = fitter.fit(cs, ca, allcols, rows)
+        cand = _concat_columns([fitted, stops.take_rows(rows)])
+        kept, choice, improvable = _accept(fitter, kept, cand, C, active, mode, live, rows)
+        idle = np.where(improvable, 0, idle + 1)
+        live &= idle < PATIENCE
         chosen_fit = (choice >= 0) & (choice < N_DIRECTIONS)
         ci = np.clip(choice, 0, N_DIRECTIONS - 1)
         o_same = np.where(chosen_fit, base_same + signs[ci, 0] * d, o_same)
@@ -248,7 +262,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         paths[active] += N_DIRECTIONS
         new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
             np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
-        exchanged = (choice >= 0).any(axis=0) & active
+        exchanged = live.any(axis=0) & active
         total = np.where(active, new_total, total)
         u = np.where(exchanged, u + 1, u)
         # The first phase of a round may go as far as the joint's range; a later phase
@@ -263,6 +277,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
                 continue
             step[j] /= 10.0
             u[j] = 1
+            live[:, j] = True
+            idle[:, j] = 0
             base_same[:, j], base_apart[:, j] = o_same[:, j], o_apart[:, j]
             phase_start[j] = total[j]
     return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))

@@ -64,14 +64,36 @@ class TrajectoryBuilder:
     def add(self, j: int, duration: float, coeffs, kind: str):
         if duration <= 0.0:
             return
-        self._t[j].append(self._t[j][-1] + float(duration))
+        t0 = self._t[j][-1]
+        t1 = t0 + float(duration)
+        if t1 - t0 > duration:  # never evaluate a piece past its own duration (rounding)
+            t1 = float(np.nextafter(t1, -np.inf))
+        if t1 <= t0:
+            return
+        self._t[j].append(t1)
         self._c[j].append(np.asarray(coeffs, float))
         self._k[j].append(kind)
 
     def anchor(self, j: int, t: float):
-        """Snap the last break to t (removes rounding drift at via-point instants)."""
-        if len(self._t[j]) > 1:
-            self._t[j][-1] = float(t)
+        """Snap the last break to t (removes rounding drift at via-point instants).
+
+        Pieces that would end up with a negative duration (they lasted less than the
+        drift, a few ulps) are dropped: position and velocity are continuous across them
+        to rounding, so nothing is lost."""
+        t = float(t)
+        tj = self._t[j]
+        while len(tj) > 2 and t < tj[-2]:
+            tj.pop()
+            self._c[j].pop()
+            self._k[j].pop()
+        if len(tj) > 1:
+            new = max(t, tj[-2])
+            # Keep the last piece's end state exact: shift its local time origin by the
+            # change of its duration (the start moves by a few ulps instead).
+            shift = (tj[-1] - tj[-2]) - (new - tj[-2])
+            if shift != 0.0:
+                self._c[j][-1] = poly.rebase(np.asarray(self._c[j][-1], float), shift)
+            tj[-1] = new
 
     def now(self, j: int) -> float:
         return self._t[j][-1]

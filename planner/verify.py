@@ -99,6 +99,9 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
     if traj.n_joints != N:
         return Verification(False, [f"trajectory has {traj.n_joints} joints, problem {N}"])
     T = traj.total_time
+    # Breaks are absolute times: a piece's duration is known to a few ulps of T only, so a
+    # quantity whose derivative is bounded by L can be off by L * dt at a junction.
+    dt = 8.0 * np.spacing(max(T, 1.0))
     ratios = {"velocity": [], "acceleration": [], "jerk": []}
     acc_jump, pos_jump, vel_jump = [], 0.0, 0.0
     prange = []
@@ -125,24 +128,25 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
             dv = np.abs(_val(c[:-1], dur[:-1], 1) - _val(c[1:], 0.0, 1))
             da = np.abs(_val(c[:-1], dur[:-1], 2) - _val(c[1:], 0.0, 2))
             pos_jump, vel_jump = max(pos_jump, dp.max()), max(vel_jump, dv.max())
-            if dp.max() > CONT_TOL * (1 + np.abs(c[:, 0]).max()):
+            if dp.max() > CONT_TOL * (1 + np.abs(c[:, 0]).max()) + lim.velocity[j] * dt:
                 viol.append(f"{who}: position jumps by {dp.max():.3g} at t = {b[1 + int(np.argmax(dp))]:.6g}")
-            if dv.max() > CONT_TOL * (1 + lim.velocity[j]):
+            if dv.max() > CONT_TOL * (1 + lim.velocity[j]) + lim.acceleration[j] * dt:
                 viol.append(f"{who}: velocity jumps by {dv.max():.3g} at t = {b[1 + int(np.argmax(dv))]:.6g}")
             acc_jump.append(float(da.max()))
         else:
             acc_jump.append(0.0)
         # rest at both ends
         v0, v1 = _val(c[0], 0.0, 1), _val(c[-1], dur[-1], 1)
-        if max(abs(v0), abs(v1)) > CONT_TOL * (1 + lim.velocity[j]):
+        if max(abs(v0), abs(v1)) > CONT_TOL * (1 + lim.velocity[j]) + lim.acceleration[j] * dt:
             viol.append(f"{who}: not at rest at the start or the end (v = {v0:.3g}, {v1:.3g})")
         # limits, exact per piece
+        slack = {"velocity": lim.acceleration[j] * dt, "acceleration": lim.jerk[j] * dt, "jerk": 0.0}
         for k, d, L in (("velocity", 1, lim.velocity[j]), ("acceleration", 2, lim.acceleration[j]),
                         ("jerk", 3, lim.jerk[j])):
             lo, hi = _range(c, dur, d)
             r = float(np.max(np.maximum(np.abs(lo), np.abs(hi))) / L)
             ratios[k].append(r)
-            if r > 1 + LIMIT_RTOL:
+            if r > 1 + LIMIT_RTOL + slack[k] / L:
                 viol.append(f"{who}: |{k}| reaches {r:.6f} x its limit")
         lo, hi = _range(c, dur, 0)
         pmin, pmax = float(lo.min()), float(hi.max())
