@@ -34,7 +34,7 @@ from .pairs import PairSet, build_pairs, stop_pairs
 N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
 MAX_PHASES = 8
 MAX_ROUNDS = 4
-PATIENCE = 2
+PATIENCE = 3
 
 
 @dataclass
@@ -262,7 +262,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         paths[active] += N_DIRECTIONS
         new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
             np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
-        exchanged = live.any(axis=0) & active
+        exchanged = (choice >= 0).any(axis=0) & live.any(axis=0) & active
         total = np.where(active, new_total, total)
         u = np.where(exchanged, u + 1, u)
         # The first phase of a round may go as far as the joint's range; a later phase
