@@ -33,6 +33,13 @@ class Timing:
     own_totals: np.ndarray  # (N,) each joint's own minimum with these pairs
 
 
+def connection_limits(vlim, alim, n: int, N: int):
+    """Velocity and acceleration limits of every connection, (n-1, N): the joints' limits
+    (N,), or per-connection limits lowered by the dynamic scaling (section III.7)."""
+    return (np.broadcast_to(np.asarray(vlim, float), (n - 1, N)),
+            np.broadcast_to(np.asarray(alim, float), (n - 1, N)))
+
+
 def _shortest(pairs: PairSet, vlim, alim):
     return min_time(pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:], vlim, alim)
 
@@ -62,6 +69,7 @@ def constrained(pairs: PairSet, vlim, alim) -> Timing:
 
 def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
     n, N = pairs.dA.shape
+    vlim, alim = connection_limits(vlim, alim, n, N)
     before, after = pairs.before_via(), pairs.after_via()
     cmin = _shortest(pairs, vlim, alim)
     own = pairs.duration.sum(0) + cmin.sum(0)
@@ -76,14 +84,14 @@ def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
         left = extra
         for k in np.argsort(-w):
             want = cmin[k, j] + min(left, w[k] * extra)
-            got = next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j])
+            got = next_feasible(want, *_ends(pairs, k, j), vlim[k, j], alim[k, j])
             if got - cmin[k, j] <= left * (1 + 1e-12):
                 conn[k, j] = got
                 left -= got - cmin[k, j]
         if left > 1e-12 * T:
             for k in range(n - 1):
                 want = conn[k, j] + left
-                if next_feasible(want, *_ends(pairs, k, j), vlim[j], alim[j]) <= want * (1 + 1e-12):
+                if next_feasible(want, *_ends(pairs, k, j), vlim[k, j], alim[k, j]) <= want * (1 + 1e-12):
                     conn[k, j] = want
                     left = 0.0
                     break
@@ -98,9 +106,10 @@ def synchronise(pairs: PairSet, vlim, alim, mode: str) -> Timing:
 
 
 def build_connections(pairs: PairSet, timing: Timing, vlim, alim) -> list[list[Connection]]:
-    """The connection profiles, [k][j]."""
+    """The connection profiles, [k][j]; limits (N,) or per connection (n-1, N)."""
     n, N = pairs.dA.shape
-    return [[profile(timing.conn_durations[k, j], *_ends(pairs, k, j), vlim[j], alim[j]) for j in range(N)]
+    vlim, alim = connection_limits(vlim, alim, n, N)
+    return [[profile(timing.conn_durations[k, j], *_ends(pairs, k, j), vlim[k, j], alim[k, j]) for j in range(N)]
             for k in range(n - 1)]
 
 
