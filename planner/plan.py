@@ -11,12 +11,14 @@
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .bounds import va_lower_bound
 from .compensation import Timing, build_connections, out_of_bounds, synchronise
+from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InvalidProblem
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
@@ -55,6 +57,7 @@ class Plan:
     intervals: np.ndarray  # the initial intervals used for the layout
     compute_ms: float
     notes: list[str] = field(default_factory=list)
+    dynamics: DynamicsReport | None = None  # section III.7, when the torque was checked
 
     @property
     def total_time(self) -> float:
@@ -114,12 +117,15 @@ def _assemble(pairs: PairSet, timing: Timing, conns, names) -> Trajectory:
     return tb.build(timing.via_times, names)
 
 
-def _compensate(fitter: Fitter, pairs: PairSet, mode: str):
+def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None):
     """Compensation (III.4) and the connection profiles; a connection that would leave
     the position bounds turns the pairs at both its ends into stop pairs (whose
     rest-to-rest connections stay between the via-points), and the joints are
-    re-synchronised."""
+    re-synchronised. ``conn_scale`` (n-1,) lowers the connections' limits (III.7.2)."""
     V, A = fitter.vlim, fitter.alim
+    if conn_scale is not None:
+        f = np.asarray(conn_scale, float)[:, None]
+        V, A = V[None, :] / f, A[None, :] / f ** 2
     for _ in range(fitter.n * fitter.N + 1):
         timing = synchronise(pairs, V, A, mode)
         conns = build_connections(pairs, timing, V, A)
@@ -131,6 +137,25 @@ def _compensate(fitter: Fitter, pairs: PairSet, mode: str):
             mask[k, j] = mask[k + 1, j] = True
         pairs = pairs.select(mask, fitter.stops)
     return pairs, timing, conns
+
+
+def problem_dynamics(problem: Problem):
+    """The robot's dynamics (Pinocchio), cached per robot and payload."""
+    return _dynamics(problem.robot, problem.payload)
+
+
+@lru_cache(maxsize=8)
+def _dynamics(robot: str, payload: bool):
+    from .dynamics import Dynamics
+    from .robots import load_model
+
+    return Dynamics(load_model(robot, payload))
+
+
+def check_holdable(model, data, via, tau_lim, names):
+    from .dynamics import check_holdable as _check
+
+    return _check(model, data, via, tau_lim, names)
 
 
 def plan(problem: Problem) -> Plan:
@@ -159,13 +184,25 @@ def plan(problem: Problem) -> Plan:
         if best is None or timing.total_time < best[2].total_time:
             best = (pairs, stats, timing, conns)
     pairs, stats, timing, conns = best
-    traj = _assemble(pairs, timing, conns, problem.joint_names)
+    dyn_report = None
+    if problem.dynamics:
+        dyn = problem_dynamics(problem)
+        check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
+
+        def rebuild(p, conn_scale):
+            p, tm, cs = _compensate(fitter, p, problem.mode, conn_scale)
+            return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
+
+        (pairs, timing, conns, traj), dyn_report = torque_scaling(dyn, lim.torque, problem.torque_rate, pairs,
+                                                                  rebuild, problem.joint_names)
+    else:
+        traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
     check = verify(traj, problem)
     lb_joint = va_lower_bound(problem.via_points, V, A)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms)
+    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report)
 
 
 def _table(stats: SearchStats, pairs: PairSet, timing: Timing, assumed: float, N: int) -> list[JointReport]:

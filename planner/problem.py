@@ -60,6 +60,10 @@ class Problem:
     continuity: str = "C1"
     search: SearchOptions = field(default_factory=SearchOptions)
     joint_names: list[str] | None = None
+    robot: str | None = None  # a registered robot; needed for the dynamics
+    dynamics: bool = False  # torque check and dynamic scaling (section III.7)
+    payload: bool = False  # the report's "6 (loaded)" link data
+    torque_rate: float = 1000.0  # Hz at which the torque is computed and checked
 
     def __post_init__(self):
         try:
@@ -104,6 +108,13 @@ class Problem:
             raise InvalidProblem("must be positive", field="search.theta_div")
         if not (np.isfinite(s.tol) and s.tol > 0):
             raise InvalidProblem("must be positive", field="search.tol")
+        if self.dynamics:
+            if self.robot is None:
+                raise InvalidProblem("the dynamics need a robot model", field="robot")
+            if lim.torque is None:
+                raise InvalidProblem("the dynamics need torque limits", field="limits.torque")
+            if not (np.isfinite(self.torque_rate) and self.torque_rate > 0):
+                raise InvalidProblem("must be positive", field="torque_rate")
         if self.joint_names is None:
             self.joint_names = [f"joint{j + 1}" for j in range(N)]
         elif len(self.joint_names) != N:

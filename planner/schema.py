@@ -80,8 +80,8 @@ class PlanRequest(BaseModel):
     continuity: Literal["C1", "C2"] = "C1"
     refine: bool = False
     search: SearchModel = Field(default_factory=SearchModel)
-    dynamics: bool = False
-    payload: bool = False
+    dynamics: bool = Field(True, description="torque check and dynamic scaling with the robot's model (section III.7)")
+    payload: bool = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
     sample_rate: Annotated[float, Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
 
     @field_validator("robot")
@@ -145,11 +145,11 @@ class PlanRequest(BaseModel):
             raise ValueError("refinement is not available in this version")
         return v
 
-    @field_validator("dynamics", "payload")
+    @field_validator("payload")
     @classmethod
-    def _dynamics_built(cls, v):
-        if v:
-            raise ValueError("the torque check and dynamic scaling are not available in this version")
+    def _payload_robot(cls, v, info: ValidationInfo):
+        if v and info.data.get("robot") not in (None, "puma600"):
+            raise ValueError("the payload variant exists for the PUMA 600 only")
         return v
 
     @model_validator(mode="after")
@@ -194,6 +194,9 @@ class PlanRequest(BaseModel):
             continuity=self.continuity,
             search=SearchOptions(self.search.enabled, self.search.theta_div * f, self.search.tol),
             joint_names=list(info.joint_names),
+            robot=self.robot,
+            dynamics=self.dynamics,
+            payload=self.payload,
         )
 
 
@@ -261,6 +264,26 @@ class Checks(BaseModel):
     shared_via_instants: bool = True
 
 
+class ScaledSegment(BaseModel):
+    pair: int | None = None
+    connection: int | None = None
+    factor: float
+
+
+class DynamicsModel(BaseModel):
+    """Section III.7: what the dynamic scaling did."""
+
+    iterations: int
+    scaled_pairs: list[ScaledSegment]
+    scaled_connections: list[ScaledSegment]
+    unscaled_time: float = Field(description="total time before the dynamic scaling (s)")
+    global_scale: float = Field(description="factor a global time scaling of that plan would need")
+    global_time: float = Field(description="total time a global time scaling would give (s)")
+    final_time: float
+    fallback_global: bool
+    max_ratio: list[float]
+
+
 class Report(BaseModel):
     per_joint: list[JointRow]
     checks: Checks
@@ -269,6 +292,7 @@ class Report(BaseModel):
     lower_bound_per_joint: list[float]
     gap: float = Field(description="total_time / lower_bound")
     assumed_intervals: list[float]
+    dynamics: DynamicsModel | None = None
 
 
 class PlanResponse(BaseModel):
@@ -302,13 +326,19 @@ def build_response(req: PlanRequest, plan) -> PlanResponse:
     samples = jt = None
     if req.sample_rate > 0:
         s = traj.sample(req.sample_rate)
-        samples = Samples(t=_clean(s["t"]), **{k: _clean(s[k] * f) for k in
-                                               ("position", "velocity", "acceleration", "jerk")})
+        tau = None
+        if plan.problem.dynamics:
+            from .plan import problem_dynamics
+
+            tau = problem_dynamics(plan.problem).torques(s["position"], s["velocity"], s["acceleration"])
+        samples = Samples(t=_clean(s["t"]), torque=None if tau is None else _clean(tau),
+                          **{k: _clean(s[k] * f) for k in ("position", "velocity", "acceleration", "jerk")})
         pts = []
         for i, t in enumerate(s["t"]):
             ns = int(round(float(t) * 1e9))
             pts.append(TrajectoryPoint(positions=s["position"][i].tolist(), velocities=s["velocity"][i].tolist(),
                                        accelerations=s["acceleration"][i].tolist(),
+                                       effort=[] if tau is None else tau[i].tolist(),
                                        time_from_start=TimeFromStart(sec=ns // 1_000_000_000,
                                                                      nanosec=ns % 1_000_000_000)))
         jt = JointTrajectory(joint_names=list(traj.joint_names), points=pts)
@@ -320,7 +350,8 @@ def build_response(req: PlanRequest, plan) -> PlanResponse:
     report = Report(per_joint=[JointRow(**r.to_dict()) for r in plan.per_joint], checks=checks,
                     compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
                     lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
-                    assumed_intervals=_clean(plan.intervals))
+                    assumed_intervals=_clean(plan.intervals),
+                    dynamics=None if plan.dynamics is None else DynamicsModel(**plan.dynamics.to_dict()))
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
                         joint_names=list(traj.joint_names), via_times=_clean(traj.via_times), pieces=pieces,
                         samples=samples, joint_trajectory=jt, report=report)

@@ -181,4 +181,21 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
             if err.max() > VIA_TOL:
                 i = int(np.argmax(err))
                 viol.append(f"{names[j]}: misses via-point {i} by {err[i]:.3g}")
+    if problem.dynamics:
+        ratios["torque"] = _torque_ratios(traj, problem, viol)
     return Verification(not viol, viol, ratios, via_err, pos_jump, vel_jump, acc_jump, shared, prange)
+
+
+def _torque_ratios(traj: Trajectory, problem: Problem, viol: list[str]) -> list[float]:
+    """|tau| / tau_lim per joint, with tau from Pinocchio's RNEA on the pieces sampled at
+    ``problem.torque_rate`` (the last sample at the total time)."""
+    from .dynamics import joint_torques
+    from .robots import load_model
+
+    model = load_model(problem.robot, problem.payload)
+    t = traj.sample_times(problem.torque_rate)
+    tau = joint_torques(model, model.createData(), *(traj.evaluate(t, k) for k in range(3)))
+    r = np.abs(tau).max(axis=0) / problem.limits.torque
+    for j in np.flatnonzero(r > 1 + LIMIT_RTOL):
+        viol.append(f"{problem.joint_names[j]}: |torque| reaches {r[j]:.6f} x its limit")
+    return [float(x) for x in r]

@@ -177,9 +177,9 @@ def test_command_line_prints_the_table():
 
 def test_command_line_refuses_a_capability_not_built_yet(tmp_path):
     req = json.loads((ROOT / "examples" / "puma600_report.json").read_text())
-    req["dynamics"] = True
+    req["refine"] = True
     f = tmp_path / "r.json"
     f.write_text(json.dumps(req))
     out = subprocess.run([sys.executable, "-m", "planner", "plan", str(f)], capture_output=True, text=True,
                          cwd=ROOT, timeout=120)
-    assert out.returncode == 2 and "dynamics" in out.stderr
+    assert out.returncode == 2 and "refine" in out.stderr
