@@ -19,8 +19,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .connection import Connection, min_time, next_feasible, next_feasible_vec, position_range, profile
+from .connection import (Connection, min_time, min_time1, next_feasible, next_feasible1, next_feasible_vec,
+                         position_range, profile)
 from .pairs import PairSet
 
 
@@ -123,3 +125,39 @@ def out_of_bounds(conns: list[list[Connection]], lower, upper) -> list[tuple[int
             if lo < lower[j] - tol or hi > upper[j] + tol:
                 bad.append((k, j))
     return bad
+
+
+def constrained_total(pairs: PairSet, vlim, alim) -> float:
+    """``constrained(pairs, vlim, alim).total_time`` with the joints' limits (N,), computed
+    by a compiled kernel (the search asks for it once per iteration)."""
+    return _constrained_total(pairs.dA, pairs.dB, pairs.p_start, pairs.v_start, pairs.p_end, pairs.v_end,
+                              np.asarray(vlim, float), np.asarray(alim, float))
+
+
+@njit(cache=True)
+def _constrained_total(dA, dB, ps, vs, pe, ve, V, A):
+    # Each stretch's fixed point S_k is found on its own: in :func:`constrained` a stretch
+    # that has stopped moving stays put, so the per-stretch loops take the same steps.
+    n, N = dA.shape
+    total = 0.0
+    fixed = np.empty(N)
+    cmin = np.empty(N)
+    for k in range(n - 1):
+        S = -np.inf
+        for j in range(N):
+            aft = dA[k, j] + dB[k, j] if k == 0 else dB[k, j]
+            bef = dA[k + 1, j] + dB[k + 1, j] if k + 1 == n - 1 else dA[k + 1, j]
+            fixed[j] = aft + bef
+            cmin[j] = min_time1(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j])
+            S = max(S, fixed[j] + cmin[j])
+        for _ in range(4 * N + 4):
+            S_new = S
+            for j in range(N):
+                got = next_feasible1(S - fixed[j], pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j],
+                                     cmin[j])
+                S_new = max(S_new, fixed[j] + got)
+            if S_new <= S:
+                break
+            S = S_new
+        total = total + S
+    return total

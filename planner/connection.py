@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from scipy.optimize import brentq
 
 _EPS = 1e-12
@@ -211,3 +212,79 @@ def next_feasible_vec(T, pa, va, pb, vb, V, A, tmin=None):
     out = T.copy()
     out[bad] = np.where(good, cands, np.inf).min(axis=0)
     return out
+
+
+# Scalar kernels of the functions above, compiled with numba for the search's inner loops
+# (one connection at a time; numpy's per-call overhead dominates on the small arrays of a
+# search iteration). Same operations in the same order as the vectorised versions, so the
+# results agree bit for bit.
+
+@njit(cache=True)
+def dmax1(T, va, vb, V, A):
+    vp = 0.5 * (A * T + va + vb)
+    if vp <= V:
+        return (2.0 * vp * vp - va * va - vb * vb) / (2.0 * A)
+    Tcap = (2.0 * V - va - vb) / A
+    return (2.0 * V * V - va * va - vb * vb) / (2.0 * A) + V * (T - Tcap)
+
+
+@njit(cache=True)
+def min_time1(pa, va, pb, vb, V, A):
+    """Scalar :func:`min_time`."""
+    D = pb - pa
+    T0 = abs(vb - va) / A
+    D0 = 0.5 * (va + vb) * T0
+    s = 1.0 if D >= D0 else -1.0
+    d, ua, ub = s * D, s * va, s * vb
+    W = max((2.0 * A * d + ua * ua + ub * ub) / 2.0, 0.0)
+    vp = np.sqrt(W)
+    if vp <= V:
+        T = (2.0 * vp - ua - ub) / A
+    else:
+        T = (2.0 * V - ua - ub) / A + (d - (2.0 * V * V - ua * ua - ub * ub) / (2.0 * A)) / V
+    return max(T, T0)
+
+
+@njit(cache=True)
+def is_feasible1(T, pa, va, pb, vb, V, A):
+    """Scalar :func:`is_feasible` (rtol 1e-9)."""
+    rtol = 1e-9
+    D = pb - pa
+    scale = rtol * (abs(D) + V * max(T, 0.0) + 1e-300) + 1e-13
+    T0 = abs(vb - va) / A
+    if not T >= T0 - rtol * max(T, 1e-300) - 1e-15:
+        return False
+    Tc = max(T, T0)
+    return (-dmax1(Tc, -va, -vb, V, A) <= D + scale) and (D <= dmax1(Tc, va, vb, V, A) + scale)
+
+
+@njit(cache=True)
+def _first_root_after(t, best, D, va, vb, V, A, pa, pb, sgn):
+    # The roots of Dmax(T; va, vb) = D (as _roots_dmax_vec) above t that are feasible
+    # durations of the connection (pa, sgn*va) -> (pb, sgn*vb); the smallest so far is best.
+    W = (2.0 * A * D + va * va + vb * vb) / 2.0
+    lo = max(va, vb)
+    sq = np.sqrt(max(W, 0.0))
+    for vp in (sq, -sq):
+        if W >= 0 and vp >= lo - 1e-12 and vp <= V + 1e-12:
+            c = (2.0 * vp - va - vb) / A
+            if c > t and c < best and is_feasible1(c, pa, sgn * va, pb, sgn * vb, V, A):
+                best = c
+    Tcap = (2.0 * V - va - vb) / A
+    Dcap = (2.0 * V * V - va * va - vb * vb) / (2.0 * A)
+    Tl = Tcap + (D - Dcap) / V
+    if Tl >= Tcap and Tl > t and Tl < best and is_feasible1(Tl, pa, sgn * va, pb, sgn * vb, V, A):
+        best = Tl
+    return best
+
+
+@njit(cache=True)
+def next_feasible1(T, pa, va, pb, vb, V, A, tmin):
+    """Scalar :func:`next_feasible_vec` with the shortest duration ``tmin`` given; inf when
+    no candidate is feasible (as the vectorised version)."""
+    T = max(T, tmin)
+    if is_feasible1(T, pa, va, pb, vb, V, A):
+        return T
+    D = pb - pa
+    best = _first_root_after(T, np.inf, D, va, vb, V, A, pa, pb, 1.0)
+    return _first_root_after(T, best, -D, -va, -vb, V, A, pa, pb, -1.0)

@@ -10,10 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-
-from . import poly
-from .contraction import peak_time
-from .scaling import scale_factor
+from numba import njit
 
 
 @dataclass
@@ -87,39 +84,158 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
     ``coeffs`` (m-1, K, 4) and ``h`` (m-1,) come from :class:`planner.layout.ClampedSpline`;
     the limits and bounds broadcast against (K,). Returns the pairs (len(rows), K) and a
     validity mask: False where the kept part leaves the position bounds or is not finite.
+
+    Per pair this is :func:`planner.contraction.peak_time` on both cubics (the first pair
+    keeps its start, the last its end), :func:`planner.scaling.scale_factor` on the kept
+    parts and the time scaling of eqs. (18)-(27), computed element by element by two
+    compiled kernels with the same operations; the roots and powers of K stay in numpy.
     """
-    m1 = coeffs.shape[0]
+    m1, K = coeffs.shape[0], coeffs.shape[1]
     n = (m1 + 1) // 3
     rows = np.arange(n) if rows is None else np.asarray(rows)
-    first, last = rows == 0, rows == n - 1
-    iA = 3 * rows
-    cA, cB = coeffs[iA], coeffs[iA + 1]
-    hA = np.broadcast_to(h[iA][:, None], cA.shape[:-1])
-    hB = np.broadcast_to(h[iA + 1][:, None], cB.shape[:-1])
-    loA = peak_time(cA, hA, prefer_end=True)
-    hiB = peak_time(cB, hB, prefer_end=False)
-    loA[first] = 0.0  # the first pair keeps its start (rest)
-    hiB[last] = hB[last]  # the last pair keeps its end (rest)
-    zero = np.zeros_like(hA)
-    K = scale_factor(cA, loA, hA, cB, zero, hiB, vlim, alim, jlim)
-    moving = K > 0.0
-    Ks = np.where(moving, K, 1.0)
-    kA = poly.time_scale(poly.rebase(cA, loA), Ks)
-    kB = poly.time_scale(cB, Ks)
-    dA = np.where(moving, K * (hA - loA), 0.0)
-    dB = np.where(moving, K * hiB, 0.0)
-    p_start, p_end = poly.value(cA, loA), poly.value(cB, hiB)
-    v_start = np.where(moving, poly.velocity(cA, loA) / Ks, 0.0)
-    v_end = np.where(moving, poly.velocity(cB, hiB) / Ks, 0.0)
-    aminA, amaxA = poly.position_range(cA, loA, hA)
-    bminB, bmaxB = poly.position_range(cB, zero, hiB)
-    pmin, pmax = np.minimum(aminA, bminB), np.maximum(amaxA, bmaxB)
-    vanished = (dA <= 0.0).astype(int) + (dB <= 0.0).astype(int)
-    vanished[first] = (dB[first] <= 0.0).astype(int)
-    vanished[last] = (dA[last] <= 0.0).astype(int)
-    pairs = PairSet(kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished,
-                    np.zeros(dA.shape, bool))
-    tol = 1e-12 * (1.0 + np.abs(upper - lower))
-    finite = np.isfinite(kA).all(-1) & np.isfinite(kB).all(-1) & np.isfinite(dA) & np.isfinite(dB)
-    valid = finite & (pmin >= lower - tol) & (pmax <= upper + tol)
-    return pairs, valid
+    rows = rows.astype(np.int64, copy=False)
+    lim = [np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (K,))) for x in (vlim, alim, jlim, lower, upper)]
+    h = np.asarray(h, float)
+    loA, hiB, K1, K2, K3 = _contract(coeffs, h, rows, n, lim[0], lim[1], lim[2])
+    Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))
+    Ks = np.where(Kf > 0.0, Kf, 1.0)
+    powers = Ks[..., None] ** np.arange(4)
+    out = _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4])
+    pairs = PairSet(*out[:11], np.zeros(Kf.shape, bool))
+    return pairs, out[11]
+
+
+@njit(cache=True)
+def _value(c, s):
+    return c[0] + s * (c[1] + s * (c[2] + s * c[3]))
+
+
+@njit(cache=True)
+def _velocity(c, s):
+    return c[1] + s * (2.0 * c[2] + 3.0 * s * c[3])
+
+
+@njit(cache=True)
+def _acceleration(c, s):
+    return 2.0 * c[2] + 6.0 * s * c[3]
+
+
+@njit(cache=True)
+def _vertex(c):
+    return -c[2] / (3.0 * c[3]) if c[3] != 0.0 else np.nan
+
+
+@njit(cache=True)
+def _peak_time(c, h, prefer_end):
+    # planner.contraction.peak_time for one cubic
+    tv = _vertex(c)
+    if not (tv > 0.0 and tv < h):
+        tv = h if prefer_end else 0.0
+    t0, t2 = (h, 0.0) if prefer_end else (0.0, h)
+    a0, a1, a2 = abs(_velocity(c, t0)), abs(_velocity(c, tv)), abs(_velocity(c, t2))
+    vmax = max(a0, max(a1, a2))
+    thr = vmax * (1.0 - 1e-12)
+    if a0 >= thr:
+        return t0
+    if a1 >= thr:
+        return tv
+    if a2 >= thr:
+        return t2
+    return t0
+
+
+@njit(cache=True)
+def _max_abs_velocity(c, lo, hi):
+    # planner.poly.max_abs_velocity for one cubic
+    tv = _vertex(c)
+    inside = tv > lo and tv < hi
+    m = max(abs(_velocity(c, lo)), abs(_velocity(c, hi)))
+    if inside:
+        return max(m, abs(_velocity(c, tv)))
+    return m
+
+
+@njit(cache=True)
+def _position_range(c, lo, hi):
+    # planner.poly.position_range for one cubic
+    a, b, cc = 3.0 * c[3], 2.0 * c[2], c[1]
+    v0 = _value(c, lo)
+    lo_v, hi_v = min(v0, _value(c, hi)), max(v0, _value(c, hi))
+    disc = b * b - 4.0 * a * cc
+    sq = np.sqrt(max(disc, 0.0))
+    if a != 0.0:
+        if disc < 0:
+            r1, r2 = np.nan, np.nan
+        else:
+            r1, r2 = (-b + sq) / (2.0 * a), (-b - sq) / (2.0 * a)
+    else:
+        r1, r2 = (-cc / b if b != 0.0 else np.nan), np.nan
+    for r in (r1, r2):
+        if r > lo and r < hi:
+            v = _value(c, r)
+            lo_v, hi_v = min(lo_v, v), max(hi_v, v)
+    return lo_v, hi_v
+
+
+@njit(cache=True)
+def _contract(coeffs, h, rows, n, vlim, alim, jlim):
+    """Contraction (III.3) and the ratios K1, K2, K3 of eqs. (14)-(16) of the kept parts."""
+    R, K = rows.shape[0], coeffs.shape[1]
+    loA, hiB = np.empty((R, K)), np.empty((R, K))
+    K1, K2, K3 = np.empty((R, K)), np.empty((R, K)), np.empty((R, K))
+    for i in range(R):
+        k = rows[i]
+        hA, hB = h[3 * k], h[3 * k + 1]
+        for j in range(K):
+            cA, cB = coeffs[3 * k, j], coeffs[3 * k + 1, j]
+            lo = 0.0 if k == 0 else _peak_time(cA, hA, True)
+            hi = hB if k == n - 1 else _peak_time(cB, hB, False)
+            loA[i, j], hiB[i, j] = lo, hi
+            keepA, keepB = hA > lo, hi > 0.0
+            K1[i, j] = max(_max_abs_velocity(cA, lo, hA), _max_abs_velocity(cB, 0.0, hi)) / vlim[j]
+            accA = max(abs(_acceleration(cA, lo)), abs(_acceleration(cA, hA)))
+            accB = max(abs(_acceleration(cB, 0.0)), abs(_acceleration(cB, hi)))
+            K2[i, j] = max(accA if keepA else 0.0, accB if keepB else 0.0) / alim[j]
+            jA, jB = abs(6.0 * cA[3]), abs(6.0 * cB[3])
+            K3[i, j] = max(jA if keepA else 0.0, jB if keepB else 0.0) / jlim[j]
+    return loA, hiB, K1, K2, K3
+
+
+@njit(cache=True)
+def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper):
+    """The kept parts scaled by K (eqs. 18-27), their end states, position ranges,
+    vanished intervals and validity."""
+    R, K = rows.shape[0], coeffs.shape[1]
+    kA, kB = np.empty((R, K, 4)), np.empty((R, K, 4))
+    dA, dB = np.empty((R, K)), np.empty((R, K))
+    p_start, v_start, p_end, v_end = np.empty((R, K)), np.empty((R, K)), np.empty((R, K)), np.empty((R, K))
+    pmin, pmax = np.empty((R, K)), np.empty((R, K))
+    vanished = np.empty((R, K), np.int64)
+    valid = np.empty((R, K), np.bool_)
+    for i in range(R):
+        k = rows[i]
+        hA = h[3 * k]
+        for j in range(K):
+            cA, cB = coeffs[3 * k, j], coeffs[3 * k + 1, j]
+            lo, hi, Kij, s = loA[i, j], hiB[i, j], Kf[i, j], Ks[i, j]
+            moving = Kij > 0.0
+            rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
+            for q in range(4):
+                kA[i, j, q] = rb[q] / powers[i, j, q]
+                kB[i, j, q] = cB[q] / powers[i, j, q]
+            dA[i, j] = Kij * (hA - lo) if moving else 0.0
+            dB[i, j] = Kij * hi if moving else 0.0
+            p_start[i, j], p_end[i, j] = _value(cA, lo), _value(cB, hi)
+            v_start[i, j] = _velocity(cA, lo) / s if moving else 0.0
+            v_end[i, j] = _velocity(cB, hi) / s if moving else 0.0
+            amin, amax = _position_range(cA, lo, hA)
+            bmin, bmax = _position_range(cB, 0.0, hi)
+            pmin[i, j], pmax[i, j] = min(amin, bmin), max(amax, bmax)
+            va, vb = int(dA[i, j] <= 0.0), int(dB[i, j] <= 0.0)
+            vanished[i, j] = vb if k == 0 else (va if k == n - 1 else va + vb)
+            finite = np.isfinite(dA[i, j]) and np.isfinite(dB[i, j])
+            for q in range(4):
+                finite = finite and np.isfinite(kA[i, j, q]) and np.isfinite(kB[i, j, q])
+            tol = 1e-12 * (1.0 + abs(upper[j] - lower[j]))
+            valid[i, j] = finite and pmin[i, j] >= lower[j] - tol and pmax[i, j] <= upper[j] + tol
+    return kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished, valid

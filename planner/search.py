@@ -25,9 +25,10 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
+from numba import njit
 
-from .connection import min_time, next_feasible_vec
-from .compensation import constrained
+from .connection import min_time, min_time1, next_feasible1
+from .compensation import constrained_total
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet, build_pairs, stop_pairs
 
@@ -77,6 +78,8 @@ class Fitter:
         th[self.left[0]] = self.base[self.left[0], cols]
         _, coeffs = self.spline.fit(th)
         pairs, valid = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi, rows)
+        if valid.all():
+            return pairs
         stops = self.stops.take_columns(cols)
         return pairs.select(~valid, stops if rows is None else stops.take_rows(rows))
 
@@ -119,79 +122,28 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
     the joint's own stretch is taken at its next feasible duration (a fixed-duration
     connection can have a gap); there one joint per pair changes at a time (the one that
     gains most), in two sweeps, so the others' stretches stay fixed while it is judged.
-    The kept pair is judged as one more candidate (index C) in the same arrays; joints
-    whose search has ended (``active`` False) keep their pairs.
-    Returns the new kept pairs and the chosen candidate index (n, N), -1 where kept.
+    The kept pair is judged as one more candidate (index C); joints whose search has
+    ended (``active`` False) keep their pairs. The judging runs in :func:`_accept_kernel`.
+    Returns the new kept pairs, the chosen candidate index (n, N), -1 where kept, and the
+    pairs some candidate improved.
     """
     n, N = cur.dA.shape
-    choice = np.full((n, N), -1)
-    improvable = np.zeros((n, N), bool)
     where = np.full(n, -1)
     where[rows] = np.arange(len(rows))  # position of a pair in the candidate arrays
-    V, A = fitter.vlim, fitter.alim
-    Ck = C + 1
-    names = [f.name for f in fields(PairSet)]
-    kept = {k: getattr(cur, k).copy() for k in names}
-    cnd = {k: getattr(cand, k) for k in names}
-    sweeps = 1 if mode == "unconstrained" else 2
-    for _ in range(sweeps):
-        changed = False
-        for parity in (0, 1):
-            ks = rows[rows % 2 == parity]
-            if ks.size == 0:
-                continue
-            kp, kn = np.maximum(ks - 1, 0), np.minimum(ks + 1, n - 1)
-            has_prev = (ks > 0)[:, None, None]
-            has_next = (ks < n - 1)[:, None, None]
-            # candidates of these pairs, the kept pair last: (len(ks), Ck, N)
-            rc = {k: np.concatenate([cnd[k][where[ks]], kept[k][ks]], axis=1).reshape((len(ks), Ck, N) + cnd[k].shape[2:])
-                  for k in names}
-            e = lambda x: x[:, None, :]  # noqa: E731
-            dur = rc["dA"] + rc["dB"]
-            first, last = (ks == 0)[:, None, None], (ks == n - 1)[:, None, None]
-            kbef = np.where(first, 0.0, np.where(last, dur, rc["dA"]))
-            kaft = np.where(first, dur, np.where(last, 0.0, rc["dB"]))
-            kin = min_time(e(kept["p_end"][kp]), e(kept["v_end"][kp]), rc["p_start"], rc["v_start"], V, A)
-            kout = min_time(rc["p_end"], rc["v_end"], e(kept["p_start"][kn]), e(kept["v_start"][kn]), V, A)
-            if mode == "unconstrained":
-                lk = np.where(has_prev, kin, 0.0) + dur + np.where(has_next, kout, 0.0)
-            else:
-                kd = kept["dA"] + kept["dB"]
-                bef = np.where(np.arange(n)[:, None] == 0, 0.0, np.where(np.arange(n)[:, None] == n - 1, kd, kept["dA"]))
-                aft = np.where(np.arange(n)[:, None] == 0, kd, np.where(np.arange(n)[:, None] == n - 1, 0.0, kept["dB"]))
-                conn = min_time(kept["p_end"][:-1], kept["v_end"][:-1], kept["p_start"][1:], kept["v_start"][1:], V, A)
-                oth = _top2_others(aft[:-1] + conn + bef[1:])  # (n-1, N)
-                prev_o = e(oth[np.maximum(ks - 1, 0)])
-                next_o = e(oth[np.minimum(ks, n - 2)])
-                fp = e(aft[kp]) + kbef
-                tp = next_feasible_vec(np.maximum(prev_o, fp + kin) - fp, e(kept["p_end"][kp]), e(kept["v_end"][kp]),
-                                       rc["p_start"], rc["v_start"], V, A, tmin=kin)
-                fn = kaft + e(bef[kn])
-                tn = next_feasible_vec(np.maximum(next_o, fn + kout) - fn, rc["p_end"], rc["v_end"],
-                                       e(kept["p_start"][kn]), e(kept["v_start"][kn]), V, A, tmin=kout)
-                lk = (np.where(has_prev, np.maximum(prev_o, fp + tp), 0.0)
-                      + np.where(has_next, np.maximum(next_o, fn + tn), 0.0))
-            lc = lk[:, C]
-            best = np.argmin(lk[:, :C], axis=1)
-            lbest = np.take_along_axis(lk, best[:, None, :], axis=1)[:, 0, :]
-            better = (lbest < lc - 1e-12 * (1.0 + lc)) & active[None, :] & live[ks]
-            improvable[ks] |= better
-            if mode != "unconstrained":
-                gain = np.where(better, lc - lbest, -np.inf)
-                better &= np.arange(N)[None, :] == np.argmax(gain, axis=1)[:, None]
-            if not better.any():
-                continue
-            changed = True
-            for k in names:
-                v = rc[k]
-                idx = best[:, None, :] if v.ndim == 3 else best[:, None, :, None]
-                picked = np.take_along_axis(v, idx, axis=1)[:, 0]
-                m = better if v.ndim == 3 else better[..., None]
-                kept[k][ks] = np.where(m, picked, kept[k][ks])
-            choice[ks] = np.where(better, best, choice[ks])
-        if not changed:
-            break
-    return PairSet(**kept), choice, improvable
+    kept6 = np.stack([cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end])
+    cand6 = np.stack([cand.dA, cand.dB, cand.p_start, cand.v_start, cand.p_end, cand.v_end])
+    choice, improvable = _accept_kernel(kept6, cand6, where, np.asarray(rows, np.int64), C, active, live,
+                                        fitter.vlim, fitter.alim, mode != "unconstrained")
+    k, j = np.nonzero(choice >= 0)
+    if k.size == 0:
+        return cur, choice, improvable
+    r, x = where[k], choice[k, j] * N + j
+    out = {}
+    for f in fields(PairSet):
+        a = getattr(cur, f.name).copy()
+        a[k, j] = getattr(cand, f.name)[r, x]
+        out[f.name] = a
+    return PairSet(**out), choice, improvable
 
 
 def synchronised_total(fitter: Fitter, pairs: PairSet) -> float:
@@ -211,7 +163,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     kept = fitter.fit(zeros, zeros, cols)
     initial = fitter.totals(kept, cols)
     progress = initial.copy() if mode == "unconstrained" else \
-        np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
+        np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
     phases = np.zeros(N, int)
     paths = np.ones(N, int)  # the initial fit is the first path
     if not enabled or n < 2:
@@ -261,7 +213,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         o_apart = np.where(chosen_fit, base_apart + signs[ci, 1] * d, o_apart)
         paths[active] += N_DIRECTIONS
         new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
-            np.full(N, constrained(kept, fitter.vlim, fitter.alim).total_time)
+            np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
         exchanged = (choice >= 0).any(axis=0) & live.any(axis=0) & active
         total = np.where(active, new_total, total)
         u = np.where(exchanged, u + 1, u)
@@ -286,3 +238,122 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
 
 def _concat_columns(sets: list[PairSet]) -> PairSet:
     return PairSet(**{k: np.concatenate([vars(s)[k] for s in sets], axis=1) for k in vars(sets[0])})
+
+
+@njit(cache=True)
+def _others_max(st, k, j, N):
+    """The largest stretch of row k over the joints other than j (0 for one joint)."""
+    m = 0.0
+    first = True
+    for i in range(N):
+        if i != j and (first or st[k, i] > m):
+            m, first = st[k, i], False
+    return m
+
+
+@njit(cache=True)
+def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
+    """The decisions of :func:`_accept` (one connection at a time, compiled).
+
+    ``kept`` (6, n, N): dA, dB, p_start, v_start, p_end, v_end of the kept pairs, updated in
+    place; ``cand`` (6, len(rows), C*N): the same of the candidates (candidate c of joint j
+    in column c*N + j). Returns the chosen candidate (n, N), -1 where kept, and the
+    improvable mask.
+    """
+    n, N = kept.shape[1], kept.shape[2]
+    dA, dB, ps, vs, pe, ve = kept[0], kept[1], kept[2], kept[3], kept[4], kept[5]
+    choice = np.full((n, N), -1, np.int64)
+    improvable = np.zeros((n, N), np.bool_)
+    Ck = C + 1
+    lk = np.empty((n, Ck, N))
+    st = np.empty((max(n - 1, 1), N))
+    bef = np.empty((n, N))
+    aft = np.empty((n, N))
+    sweeps = 2 if constrained else 1
+    for _ in range(sweeps):
+        changed = False
+        for parity in range(2):
+            if constrained:
+                for k in range(n):
+                    for j in range(N):
+                        kd = dA[k, j] + dB[k, j]
+                        bef[k, j] = 0.0 if k == 0 else (kd if k == n - 1 else dA[k, j])
+                        aft[k, j] = kd if k == 0 else (0.0 if k == n - 1 else dB[k, j])
+                for k in range(n - 1):
+                    for j in range(N):
+                        conn = min_time1(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j])
+                        st[k, j] = aft[k, j] + conn + bef[k + 1, j]
+            any_better = False
+            for k in rows:
+                if k % 2 != parity:
+                    continue
+                r = where[k]
+                kp, kn = max(k - 1, 0), min(k + 1, n - 1)
+                for j in range(N):
+                    for c in range(Ck):
+                        if c < C:
+                            x = c * N + j
+                            cdA, cdB = cand[0, r, x], cand[1, r, x]
+                            cps, cvs, cpe, cve = cand[2, r, x], cand[3, r, x], cand[4, r, x], cand[5, r, x]
+                        else:
+                            cdA, cdB, cps, cvs, cpe, cve = dA[k, j], dB[k, j], ps[k, j], vs[k, j], pe[k, j], ve[k, j]
+                        dur = cdA + cdB
+                        total = 0.0
+                        if not constrained:
+                            if k > 0:
+                                total = min_time1(pe[kp, j], ve[kp, j], cps, cvs, V[j], A[j])
+                            total = total + dur
+                            if k < n - 1:
+                                total = total + min_time1(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
+                        else:
+                            kbef = 0.0 if k == 0 else (dur if k == n - 1 else cdA)
+                            kaft = dur if k == 0 else (0.0 if k == n - 1 else cdB)
+                            if k > 0:
+                                kin = min_time1(pe[kp, j], ve[kp, j], cps, cvs, V[j], A[j])
+                                prev_o = _others_max(st, k - 1, j, N)
+                                fp = aft[kp, j] + kbef
+                                tp = next_feasible1(max(prev_o, fp + kin) - fp, pe[kp, j], ve[kp, j], cps, cvs,
+                                                    V[j], A[j], kin)
+                                total = max(prev_o, fp + tp)
+                            if k < n - 1:
+                                kout = min_time1(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
+                                next_o = _others_max(st, k, j, N)
+                                fn = kaft + bef[kn, j]
+                                tn = next_feasible1(max(next_o, fn + kout) - fn, cpe, cve, ps[kn, j], vs[kn, j],
+                                                    V[j], A[j], kout)
+                                total = total + max(next_o, fn + tn)
+                        lk[k, c, j] = total
+            # decide (after all pairs of this parity are judged with the same neighbours)
+            for k in rows:
+                if k % 2 != parity:
+                    continue
+                bj, bgain, bbest = -1, -np.inf, 0
+                for j in range(N):
+                    lc = lk[k, C, j]
+                    best, lbest = 0, lk[k, 0, j]
+                    for c in range(1, C):
+                        if lk[k, c, j] < lbest:
+                            best, lbest = c, lk[k, c, j]
+                    better = (lbest < lc - 1e-12 * (1.0 + lc)) and active[j] and live[k, j]
+                    if better:
+                        improvable[k, j] = True
+                        if not constrained:
+                            _take(kept, cand, where[k], k, j, best, N)
+                            choice[k, j] = best
+                            any_better = True
+                        elif lc - lbest > bgain:
+                            bj, bgain, bbest = j, lc - lbest, best
+                if constrained and bj >= 0:
+                    _take(kept, cand, where[k], k, bj, bbest, N)
+                    choice[k, bj] = bbest
+                    any_better = True
+            changed = changed or any_better
+        if not changed:
+            break
+    return choice, improvable
+
+
+@njit(cache=True)
+def _take(kept, cand, r, k, j, c, N):
+    for f in range(kept.shape[0]):
+        kept[f, k, j] = cand[f, r, c * N + j]
