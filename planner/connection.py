@@ -142,7 +142,7 @@ def profile(T, pa, va, pb, vb, V, A) -> Connection:
     elif fhi <= 0:
         vc = hi
     else:
-        vc = brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+        vc = _coast_velocity(f, lo, hi, T, va, vb, A, D)
     t1 = abs(vc - va) / A
     t3 = abs(vb - vc) / A
     t2 = max(T - t1 - t3, 0.0)
@@ -163,6 +163,37 @@ def profile(T, pa, va, pb, vb, V, A) -> Connection:
     if not durs:
         durs, cfs = [T], [[pa, va, 0.0, 0.0]]
     return Connection(np.array(durs), np.array(cfs), "ramp")
+
+
+def _coast_velocity(f, lo, hi, T, va, vb, A, D):
+    """The root of D(v_c) = D on [lo, hi] (f(lo) < 0 < f(hi)). D(v_c) is quadratic between
+    its breakpoints v_a and v_b, so the root is that of the quadratic of the segment where
+    f changes sign; brentq is the fallback when rounding puts it outside the segment."""
+    pts = [lo] + sorted(b for b in (va, vb) if lo < b < hi) + [hi]
+    x0, x1 = pts[0], pts[-1]
+    for a, b in zip(pts[:-1], pts[1:]):
+        if f(b) >= 0.0:
+            x0, x1 = a, b
+            break
+    mid = 0.5 * (x0 + x1)
+    sa, sb = (1.0 if mid > va else -1.0), (1.0 if mid > vb else -1.0)
+    # f(v) = q v^2 + l v + c on [x0, x1]
+    q = -(sa + sb) / (2.0 * A)
+    lin = T + (sa * va + sb * vb) / A
+    c = -(sa * va * va + sb * vb * vb) / (2.0 * A) - D
+    if q == 0.0:
+        roots = [-c / lin] if lin != 0.0 else []
+    else:
+        disc = lin * lin - 4.0 * q * c
+        if disc < 0.0:
+            disc = 0.0
+        r1 = (-lin - np.copysign(np.sqrt(disc), lin)) / (2.0 * q)
+        roots = [r1, c / (q * r1)] if r1 != 0.0 else [r1]
+    tol = 1e-12 * (abs(x0) + abs(x1) + 1e-300)
+    for r in roots:
+        if np.isfinite(r) and x0 - tol <= r <= x1 + tol:
+            return min(max(r, x0), x1)
+    return brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
 def position_range(conn: Connection) -> tuple[float, float]:
