@@ -41,7 +41,7 @@ PUMA_EXAMPLE = {
 }
 
 MAX_VIA_POINTS = 5000
-MAX_JOINTS = 12
+MAX_SAMPLES = 100_000  # samples per response (total_time * sample_rate)
 
 
 class PositionLimits(BaseModel):
@@ -316,9 +316,18 @@ def _clean(a) -> list:
     return arr.tolist()
 
 
-def build_response(req: PlanRequest, plan) -> PlanResponse:
+def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> PlanResponse:
+    """The response of the contract for a plan. The number of samples (total time times
+    ``sample_rate``) is known only once the plan is made; past ``max_samples`` the request
+    is refused naming ``sample_rate``, since a long plan sampled finely fills the memory."""
     f = 1.0 / req.unit_factor
     traj = plan.trajectory
+    total = traj.total_time
+    if req.sample_rate > 0 and total * req.sample_rate > max_samples:
+        raise InvalidProblem(
+            f"{total:.6g} s at {req.sample_rate:g} Hz would be {total * req.sample_rate:.3g} samples, over the "
+            f"limit of {max_samples}; lower sample_rate (0 for none: the pieces are the exact trajectory)",
+            field="sample_rate")
     pieces = []
     for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds):
         pieces.append([Piece(kind=k[p], t0=float(b[p]), t1=float(b[p + 1]), coeffs=_clean(c[p] * f))
@@ -357,8 +366,8 @@ def build_response(req: PlanRequest, plan) -> PlanResponse:
                         samples=samples, joint_trajectory=jt, report=report)
 
 
-def plan_request(req: PlanRequest) -> PlanResponse:
+def plan_request(req: PlanRequest, max_samples: int = MAX_SAMPLES) -> PlanResponse:
     """Validate, plan and serialise: the whole ``POST /plan``."""
     from .plan import plan
 
-    return build_response(req, plan(req.to_problem()))
+    return build_response(req, plan(req.to_problem()), max_samples)

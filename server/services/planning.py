@@ -24,7 +24,6 @@ from collections.abc import Awaitable, Callable
 from concurrent.futures import Future
 from typing import TypeVar
 
-from planner.errors import InvalidProblem
 from planner.plan import plan
 from planner.schema import PlanRequest, PlanResponse, build_response
 
@@ -140,19 +139,11 @@ class PlanningPool:
 def compute_plan(req: PlanRequest, plan_id: str, max_samples: int) -> StoredPlan:
     """Plan, verify and serialise one request (runs in a planning thread).
 
-    The same steps as :func:`planner.schema.plan_request`, with one check in between: the
-    number of samples the response would carry (total_time * sample_rate) is bounded, since
-    it is known only once the plan is made and a long plan sampled finely would fill the
-    memory. The JSON is made here too, off the event loop.
+    The steps of :func:`planner.schema.plan_request`, split so that the JSON is made here,
+    off the event loop (``build_response`` refuses a response over ``max_samples``).
     """
     result = plan(req.to_problem())
-    total = result.trajectory.total_time
-    if req.sample_rate > 0 and total * req.sample_rate > max_samples:
-        raise InvalidProblem(
-            f"{total:.6g} s at {req.sample_rate:g} Hz would be {total * req.sample_rate:.3g} samples, over this "
-            f"server's limit of {max_samples}; lower sample_rate (0 for none: the pieces are the exact trajectory)",
-            field="sample_rate")
-    resp = build_response(req, result)
+    resp = build_response(req, result, max_samples)
     out = PlanResult.model_construct(id=plan_id, **{k: getattr(resp, k) for k in PlanResponse.model_fields})
     summary = PlanSummary(id=plan_id, created=time.time(), robot=req.robot, mode=resp.mode,
                           n_via_points=len(req.via_points), total_time=resp.total_time,
