@@ -16,7 +16,7 @@ sub-intervals 3k and 3k+1 (knots 3k .. 3k+2), the quadratic after it is sub-inte
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_banded
+from numba import njit
 
 
 def via_knot(k: np.ndarray | int, n: int):
@@ -101,6 +101,9 @@ class ClampedSpline:
         ab[2, :-1] = sub[1:]
         self._ab = ab
         self._b1, self._b2 = b1, b2
+        self._lu = _gtsv_factor(ab[2, :-1].copy(), ab[1].copy(), ab[0, 1:].copy())
+        h0, h1 = h[0], h[-1]
+        self._ends = np.array([h0, h0 ** 2 / 3.0, h1, h1 ** 2 / 3.0, b1, b2])
 
     def fit(self, theta: np.ndarray, v0=0.0, a0=0.0, v1=0.0, a1=0.0):
         """Fit the spline to knot positions ``theta`` (m, K) (rows 1 and m-2 ignored).
@@ -112,27 +115,95 @@ class ClampedSpline:
         th = np.array(theta, dtype=float, copy=True)
         if th.ndim == 1:
             th = th[:, None]
-        h = self.h
-        m = self.m
         K = th.shape[1]
-        v0, a0, v1, a1 = (np.broadcast_to(np.asarray(x, float), (K,)) for x in (v0, a0, v1, a1))
-        c1 = th[0] + h[0] * v0 + h[0] ** 2 / 3.0 * a0
-        c2 = th[-1] - h[-1] * v1 + h[-1] ** 2 / 3.0 * a1
-        th[1] = c1
-        th[m - 2] = c2
-        slope = np.diff(th, axis=0) / h[:, None]
-        rhs = 6.0 * (slope[1:] - slope[:-1])  # rows i = 1..m-2
-        rhs[0] -= h[0] * a0
-        rhs[-1] -= h[-1] * a1
-        M = np.empty((m, K))
-        M[0], M[-1] = a0, a1
-        M[1:-1] = solve_banded((1, 1), self._ab, rhs)
-        th[1] = c1 + self._b1 * M[1]
-        th[m - 2] = c2 + self._b2 * M[m - 2]
-        hh = h[:, None]
-        coeffs = np.empty((m - 1, K, 4))
-        coeffs[..., 0] = th[:-1]
-        coeffs[..., 1] = (th[1:] - th[:-1]) / hh - hh * (2.0 * M[:-1] + M[1:]) / 6.0
-        coeffs[..., 2] = M[:-1] / 2.0
-        coeffs[..., 3] = (M[1:] - M[:-1]) / (6.0 * hh)
+        v0, a0, v1, a1 = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (K,))) for x in (v0, a0, v1, a1))
+        coeffs = np.empty((self.m - 1, K, 4))
+        _fit_kernel(th, self.h, self._ends, *self._lu, v0, a0, v1, a1, coeffs)
         return th, coeffs
+
+
+def _gtsv_factor(dl, d, du):
+    """The elimination of LAPACK's dgtsv (Gaussian elimination with partial pivoting, as
+    called by ``scipy.linalg.solve_banded`` for a tridiagonal matrix) on the matrix alone:
+    the pivots taken, the multipliers and the final U. Applied to right-hand sides by
+    :func:`_gtsv_apply`, it does dgtsv's operations on them in dgtsv's order, so the
+    solution is the same bit for bit (the matrix depends on the knot times only)."""
+    n = len(d)
+    swap = np.zeros(n, bool)
+    fact = np.zeros(n)
+    d, du, dl = (np.array(x, float) for x in (d, du, dl))
+    for i in range(n - 1):
+        if abs(d[i]) >= abs(dl[i]):
+            if d[i] == 0.0:
+                raise np.linalg.LinAlgError("singular spline matrix")
+            fact[i] = dl[i] / d[i]
+            d[i + 1] = d[i + 1] - fact[i] * du[i]
+            if i < n - 2:
+                dl[i] = 0.0
+        else:
+            swap[i] = True
+            fact[i] = d[i] / dl[i]
+            d[i] = dl[i]
+            temp = d[i + 1]
+            d[i + 1] = du[i] - fact[i] * temp
+            if i < n - 2:
+                dl[i] = du[i + 1]
+                du[i + 1] = -fact[i] * dl[i]
+            du[i] = temp
+    if d[n - 1] == 0.0:
+        raise np.linalg.LinAlgError("singular spline matrix")
+    return swap, fact, d, du, dl
+
+
+@njit(cache=True)
+def _gtsv_apply(B, swap, fact, d, du, dl):
+    """Solve in place for the columns of B (n, K), with the factors of :func:`_gtsv_factor`."""
+    n, K = B.shape
+    for i in range(n - 1):
+        f = fact[i]
+        if swap[i]:
+            for j in range(K):
+                temp = B[i, j]
+                B[i, j] = B[i + 1, j]
+                B[i + 1, j] = temp - f * B[i + 1, j]
+        else:
+            for j in range(K):
+                B[i + 1, j] = B[i + 1, j] - f * B[i, j]
+    for j in range(K):
+        B[n - 1, j] = B[n - 1, j] / d[n - 1]
+        B[n - 2, j] = (B[n - 2, j] - du[n - 2] * B[n - 1, j]) / d[n - 2]
+        for i in range(n - 3, -1, -1):
+            B[i, j] = (B[i, j] - du[i] * B[i + 1, j] - dl[i] * B[i + 2, j]) / d[i]
+
+
+@njit(cache=True)
+def _fit_kernel(th, h, ends, swap, fact, d, du, dl, v0, a0, v1, a1, coeffs):
+    """:meth:`ClampedSpline.fit` on ``th`` (m, K), in place, element by element with the
+    operations of the numpy version (which it replaced)."""
+    m, K = th.shape
+    h0, h0s, h1, h1s, b1, b2 = ends[0], ends[1], ends[2], ends[3], ends[4], ends[5]
+    c1, c2 = np.empty(K), np.empty(K)
+    for j in range(K):
+        c1[j] = th[0, j] + h0 * v0[j] + h0s * a0[j]
+        c2[j] = th[m - 1, j] - h1 * v1[j] + h1s * a1[j]
+        th[1, j] = c1[j]
+        th[m - 2, j] = c2[j]
+    M = np.empty((m, K))
+    for i in range(1, m - 1):
+        for j in range(K):
+            M[i, j] = 6.0 * ((th[i + 1, j] - th[i, j]) / h[i] - (th[i, j] - th[i - 1, j]) / h[i - 1])
+    for j in range(K):
+        M[1, j] = M[1, j] - h0 * a0[j]
+        M[m - 2, j] = M[m - 2, j] - h1 * a1[j]
+        M[0, j], M[m - 1, j] = a0[j], a1[j]
+    _gtsv_apply(M[1:m - 1], swap, fact, d, du, dl)
+    for j in range(K):
+        th[1, j] = c1[j] + b1 * M[1, j]
+        th[m - 2, j] = c2[j] + b2 * M[m - 2, j]
+    for i in range(m - 1):
+        hh = h[i]
+        for j in range(K):
+            coeffs[i, j, 0] = th[i, j]
+            coeffs[i, j, 1] = (th[i + 1, j] - th[i, j]) / hh - hh * (2.0 * M[i, j] + M[i + 1, j]) / 6.0
+            coeffs[i, j, 2] = M[i, j] / 2.0
+            coeffs[i, j, 3] = (M[i + 1, j] - M[i, j]) / (6.0 * hh)
