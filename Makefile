@@ -1,24 +1,49 @@
-# Two commands for a fresh clone: `make run` and `make test`.
-PYTHON ?= python3
-VENV   := .venv
-BIN    := $(VENV)/bin
-STAMP  := $(VENV)/.installed
+# Two commands for a fresh clone:
+#   make run    creates .venv, installs, serves the API, the page and the viewer (PUMA 600 example)
+#   make test   creates .venv, installs, installs Debian's chromium if missing, runs the whole suite
+# Settings of the service come from OCQS_* environment variables (see README.md, "Limits").
+PYTHON      ?= python3
+VENV        := .venv
+BIN         := $(VENV)/bin
+EXTRAS      := test,bench
+# Rebuilt whenever pyproject.toml (or this file) is newer than it: the install re-runs then.
+STAMP       := $(VENV)/.installed
+CHROMIUM    := /usr/bin/chromium
+PYTEST_ARGS ?=
 
-.PHONY: run test venv clean
+.PHONY: run test venv chromium clean
 
-$(STAMP): pyproject.toml
-	$(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[test,bench]'
-	touch $(STAMP)
+$(STAMP): pyproject.toml Makefile
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --editable '.[$(EXTRAS)]'
+	@touch $(STAMP)
 
 venv: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m planner plan examples/puma600_report.json --table
+	@echo "ocqs: page and API on http://$${OCQS_HOST:-127.0.0.1}:$${OCQS_PORT:-8000}/ (docs at /docs)," \
+	      "viewer on port $${OCQS_VIEWER_PORT:-8080}; Ctrl-C stops"
+	OCQS_VIEWER=$${OCQS_VIEWER:-true} exec $(BIN)/ocqs serve
 
-test: $(STAMP)
-	$(BIN)/python -m pytest -q
+# The browser tests drive Debian's chromium (never a browser downloaded by a test tool).
+chromium:
+	@if [ -x $(CHROMIUM) ]; then exit 0; fi; \
+	if [ "$$(id -u)" -eq 0 ]; then \
+	  echo "make test: installing Debian's chromium (the browser tests drive $(CHROMIUM))"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -q && apt-get install -y -q chromium; \
+	else \
+	  echo "make test: the browser tests need Debian's chromium at $(CHROMIUM), and it is missing."; \
+	  echo "           Install it once as root, then run make test again:"; \
+	  echo "               sudo apt-get update && sudo apt-get install -y chromium"; \
+	  exit 1; \
+	fi
+
+# pytest exits 5 when it collected no test: that is a failure here, never a silent pass.
+test: $(STAMP) chromium
+	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5): failing"; fi; \
+	exit $$rc
 
 clean:
 	rm -rf $(VENV) build dist *.egg-info
