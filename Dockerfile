@@ -1,0 +1,42 @@
+# ocqs: the planning service (API on 8000) with its browser viewer (8080).
+#   docker build -t ocqs .
+#   docker run --rm -p 8000:8000 -p 8080:8080 ocqs
+# tests/test_packaging.py replays this recipe without Docker: keep the dependency install and
+# the package install as `pip install` lines, and the CMD in exec form.
+FROM python:3.11-slim
+
+ENV PYTHONDONTWRITEBYTECODE=1 \
+    PYTHONUNBUFFERED=1 \
+    PIP_NO_CACHE_DIR=1 \
+    PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    PIP_ROOT_USER_ACTION=ignore
+
+RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin ocqs
+
+WORKDIR /app
+
+# Dependencies first, from pyproject.toml alone: this layer is rebuilt only when it changes.
+COPY pyproject.toml ./
+RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > requirements.txt \
+ && pip install -r requirements.txt
+
+# Then the code, installed without its dependencies (already there).
+COPY . .
+RUN pip install --no-deps . \
+ && rm -rf build ./*.egg-info
+
+USER ocqs
+
+# Bind every interface inside the container; one viewer per process, so one process per container.
+ENV OCQS_HOST=0.0.0.0 \
+    OCQS_PORT=8000 \
+    OCQS_VIEWER=true \
+    OCQS_VIEWER_HOST=0.0.0.0 \
+    OCQS_VIEWER_PORT=8080
+
+EXPOSE 8000 8080
+
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+    CMD ["python", "-c", "import os, sys, urllib.request; url = 'http://127.0.0.1:%s/health' % os.environ.get('OCQS_PORT', '8000'); sys.exit(0 if urllib.request.urlopen(url, timeout=4).status == 200 else 1)"]
+
+CMD ["ocqs", "serve", "--host", "0.0.0.0"]
