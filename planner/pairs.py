@@ -78,12 +78,14 @@ def stop_pairs(via: np.ndarray) -> PairSet:
 
 
 def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, upper,
-                rows: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
+                rows: np.ndarray | None = None, via: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
     """Contract and scale the pairs of a fitted layout spline (all, or those in ``rows``).
 
     ``coeffs`` (m-1, K, 4) and ``h`` (m-1,) come from :class:`planner.layout.ClampedSpline`;
     the limits and bounds broadcast against (K,). Returns the pairs (len(rows), K) and a
     validity mask: False where the kept part leaves the position bounds or is not finite.
+    With ``via`` (n, K), the via-points of the columns, an invalid pair is replaced by its
+    stop pair (the values of :func:`stop_pairs`) in the kernel.
 
     Per pair this is :func:`planner.contraction.peak_time` on both cubics (the first pair
     keeps its start, the last its end), :func:`planner.scaling.scale_factor` on the kept
@@ -100,9 +102,9 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
     Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))
     Ks = np.where(Kf > 0.0, Kf, 1.0)
     powers = Ks[..., None] ** np.arange(4)
-    out = _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4])
-    pairs = PairSet(*out[:11], np.zeros(Kf.shape, bool))
-    return pairs, out[11]
+    stop_via = np.zeros((0, K)) if via is None else np.asarray(via, float)
+    out = _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], stop_via, via is not None)
+    return PairSet(*out[:12]), out[12]
 
 
 @njit(cache=True)
@@ -202,9 +204,10 @@ def _contract(coeffs, h, rows, n, vlim, alim, jlim):
 
 
 @njit(cache=True)
-def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper):
+def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace):
     """The kept parts scaled by K (eqs. 18-27), their end states, position ranges,
-    vanished intervals and validity."""
+    vanished intervals and validity; with ``replace``, invalid pairs become the stop pairs
+    on ``via``."""
     R, K = rows.shape[0], coeffs.shape[1]
     kA, kB = np.empty((R, K, 4)), np.empty((R, K, 4))
     dA, dB = np.empty((R, K)), np.empty((R, K))
@@ -212,6 +215,7 @@ def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper):
     pmin, pmax = np.empty((R, K)), np.empty((R, K))
     vanished = np.empty((R, K), np.int64)
     valid = np.empty((R, K), np.bool_)
+    stop = np.zeros((R, K), np.bool_)
     for i in range(R):
         k = rows[i]
         hA = h[3 * k]
@@ -238,4 +242,13 @@ def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper):
                 finite = finite and np.isfinite(kA[i, j, q]) and np.isfinite(kB[i, j, q])
             tol = 1e-12 * (1.0 + abs(upper[j] - lower[j]))
             valid[i, j] = finite and pmin[i, j] >= lower[j] - tol and pmax[i, j] <= upper[j] + tol
-    return kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished, valid
+            if replace and not valid[i, j]:
+                p = via[k, j]
+                for q in range(4):
+                    kA[i, j, q] = kB[i, j, q] = 0.0
+                kA[i, j, 0] = kB[i, j, 0] = p
+                dA[i, j] = dB[i, j] = v_start[i, j] = v_end[i, j] = 0.0
+                p_start[i, j] = p_end[i, j] = pmin[i, j] = pmax[i, j] = p
+                vanished[i, j] = 2
+                stop[i, j] = True
+    return kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished, stop, valid

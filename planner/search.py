@@ -22,7 +22,7 @@ All joints are searched at once (columns of one spline solve) with their own pha
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
@@ -62,13 +62,15 @@ class Fitter:
         self.left = 3 * np.arange(n)  # left outer knot of pair k (k >= 1)
         self.right = 3 * np.arange(n) + 2  # right outer knot of pair k (k <= n-2)
         self.stops = stop_pairs(self.via)
+        st = self.stops
+        self.stop6 = np.stack([st.dA, st.dB, st.p_start, st.v_start, st.p_end, st.v_end])
 
     def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray, rows=None) -> PairSet:
         """Pairs of the spline whose pair k has its outer knots shifted by the offsets.
 
         ``o_same``/``o_apart`` are (n, K), ``cols`` (K,) the joint of every column; only
         the pairs in ``rows`` are contracted and scaled (all by default). Pairs that leave
-        the position bounds are replaced by stop pairs.
+        the position bounds are replaced by stop pairs (in the kernel of build_pairs).
         """
         th = self.base[:, cols].copy()
         th[self.left[1:]] += (o_same - o_apart)[1:]
@@ -77,11 +79,9 @@ class Fitter:
         th = np.clip(th, lo, hi)
         th[self.left[0]] = self.base[self.left[0], cols]
         _, coeffs = self.spline.fit(th)
-        pairs, valid = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi, rows)
-        if valid.all():
-            return pairs
-        stops = self.stops.take_columns(cols)
-        return pairs.select(~valid, stops if rows is None else stops.take_rows(rows))
+        pairs, _ = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi, rows,
+                               self.via[:, cols])
+        return pairs
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
         """Shortest connection between consecutive pairs, (n-1, K)."""
@@ -111,7 +111,8 @@ def _top2_others(st: np.ndarray) -> np.ndarray:
     return np.where(np.arange(N)[None, :] == order[:, -1:], m2, m1)
 
 
-def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndarray, mode: str, live, rows):
+def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
+            live, rows):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
     pair's neighbours are fixed while it is judged; only the pairs of one parity are
     evaluated at a time).
@@ -122,28 +123,40 @@ def _accept(fitter: Fitter, cur: PairSet, cand: PairSet, C: int, active: np.ndar
     the joint's own stretch is taken at its next feasible duration (a fixed-duration
     connection can have a gap); there one joint per pair changes at a time (the one that
     gains most), in two sweeps, so the others' stretches stay fixed while it is judged.
-    The kept pair is judged as one more candidate (index C); joints whose search has
-    ended (``active`` False) keep their pairs. The judging runs in :func:`_accept_kernel`.
-    Returns the new kept pairs, the chosen candidate index (n, N), -1 where kept, and the
-    pairs some candidate improved.
+    The candidates are the fitted pairs ``fitted`` (len(rows), len(fcols)): column i is
+    candidate fcols[i] // N of joint fcols[i] % N (only the columns of active joints are
+    fitted), and the stop pair (candidate C-1); the kept pair is judged as one more
+    candidate (index C); joints whose search has ended (``active`` False) keep their
+    pairs. The judging runs in :func:`_accept_kernel`. ``cur`` is updated in place.
+    Returns it, the chosen candidate index (n, N), -1 where kept, and the pairs some
+    candidate improved.
     """
     n, N = cur.dA.shape
+    R = len(rows)
     where = np.full(n, -1)
-    where[rows] = np.arange(len(rows))  # position of a pair in the candidate arrays
-    kept6 = np.stack([cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end])
-    cand6 = np.stack([cand.dA, cand.dB, cand.p_start, cand.v_start, cand.p_end, cand.v_end])
-    choice, improvable = _accept_kernel(kept6, cand6, where, np.asarray(rows, np.int64), C, active, live,
-                                        fitter.vlim, fitter.alim, mode != "unconstrained")
+    where[rows] = np.arange(R)  # position of a pair in the candidate arrays
+    cand6 = np.zeros((6, R, C * N))
+    for f, name in enumerate(("dA", "dB", "p_start", "v_start", "p_end", "v_end")):
+        cand6[f][:, fcols] = getattr(fitted, name)
+    cand6[:, :, (C - 1) * N:] = fitter.stop6[:, rows]
+    choice, improvable = _accept_kernel(cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end, cand6,
+                                        where, np.asarray(rows, np.int64), C, active, live, fitter.vlim,
+                                        fitter.alim, mode != "unconstrained")
     k, j = np.nonzero(choice >= 0)
     if k.size == 0:
         return cur, choice, improvable
-    r, x = where[k], choice[k, j] * N + j
-    out = {}
-    for f in fields(PairSet):
-        a = getattr(cur, f.name).copy()
-        a[k, j] = getattr(cand, f.name)[r, x]
-        out[f.name] = a
-    return PairSet(**out), choice, improvable
+    c = choice[k, j]
+    fit = c < C - 1
+    pos = np.full(C * N, -1)
+    pos[fcols] = np.arange(len(fcols))
+    kf, jf = k[fit], j[fit]
+    r, x = where[kf], pos[c[fit] * N + jf]
+    ks, js = k[~fit], j[~fit]
+    for name in ("cA", "cB", "pmin", "pmax", "vanished", "stop"):
+        a = getattr(cur, name)
+        a[kf, jf] = getattr(fitted, name)[r, x]
+        a[ks, js] = getattr(fitter.stops, name)[ks, js]
+    return cur, choice, improvable
 
 
 def synchronised_total(fitter: Fitter, pairs: PairSet) -> float:
@@ -160,7 +173,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     n, N = fitter.n, fitter.N
     cols = np.arange(N)
     zeros = np.zeros((n, N))
-    kept = fitter.fit(zeros, zeros, cols)
+    kept = fitter.fit(zeros, zeros, cols)  # fresh arrays: the search updates them in place
     initial = fitter.totals(kept, cols)
     progress = initial.copy() if mode == "unconstrained" else \
         np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
@@ -183,7 +196,6 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     signs = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], float)  # (same, apart) per direction
     C = N_DIRECTIONS + 1
     allcols = np.tile(cols, N_DIRECTIONS)
-    stops = fitter.stops
     rounds, round_start = 1, float(total.max())
     for _ in range(100000):
         if not active.any():
@@ -202,9 +214,10 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         cs = np.concatenate([base_same + s[0] * d for s in signs], axis=1)
         ca = np.concatenate([base_apart + s[1] * d for s in signs], axis=1)
         rows = np.flatnonzero((live & active[None, :]).any(axis=1))
-        fitted = fitter.fit(cs, ca, allcols, rows)
-        cand = _concat_columns([fitted, stops.take_rows(rows)])
-        kept, choice, improvable = _accept(fitter, kept, cand, C, active, mode, live, rows)
+        # Only the active joints' candidates can be taken (the others are not judged).
+        fcols = np.flatnonzero(active[allcols])
+        fitted = fitter.fit(cs[:, fcols], ca[:, fcols], allcols[fcols], rows)
+        kept, choice, improvable = _accept(fitter, kept, fitted, fcols, C, active, mode, live, rows)
         idle = np.where(improvable, 0, idle + 1)
         live &= idle < PATIENCE
         chosen_fit = (choice >= 0) & (choice < N_DIRECTIONS)
@@ -236,10 +249,6 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
 
 
-def _concat_columns(sets: list[PairSet]) -> PairSet:
-    return PairSet(**{k: np.concatenate([vars(s)[k] for s in sets], axis=1) for k in vars(sets[0])})
-
-
 @njit(cache=True)
 def _others_max(st, k, j, N):
     """The largest stretch of row k over the joints other than j (0 for one joint)."""
@@ -252,16 +261,21 @@ def _others_max(st, k, j, N):
 
 
 @njit(cache=True)
-def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
+def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained):
     """The decisions of :func:`_accept` (one connection at a time, compiled).
 
-    ``kept`` (6, n, N): dA, dB, p_start, v_start, p_end, v_end of the kept pairs, updated in
-    place; ``cand`` (6, len(rows), C*N): the same of the candidates (candidate c of joint j
-    in column c*N + j). Returns the chosen candidate (n, N), -1 where kept, and the
+    ``dA, dB, ps, vs, pe, ve`` (n, N): durations and end states of the kept pairs, updated
+    in place; ``cand`` (6, len(rows), C*N): the same of the candidates (candidate c of
+    joint j in column c*N + j). Returns the chosen candidate (n, N), -1 where kept, and the
     improvable mask.
+
+    Only the joints that can take a candidate (active, pair live) are judged. A pair's
+    judgement depends on the kept pairs k-1, k, k+1 only (its connections and the two
+    stretches it belongs to), so a pass re-judges it only if one of them changed since its
+    last judgement; otherwise it would come to the same values, and those did not change
+    the pair then.
     """
-    n, N = kept.shape[1], kept.shape[2]
-    dA, dB, ps, vs, pe, ve = kept[0], kept[1], kept[2], kept[3], kept[4], kept[5]
+    n, N = dA.shape
     choice = np.full((n, N), -1, np.int64)
     improvable = np.zeros((n, N), np.bool_)
     Ck = C + 1
@@ -270,9 +284,13 @@ def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
     bef = np.empty((n, N))
     aft = np.empty((n, N))
     sweeps = 2 if constrained else 1
+    judged = np.full(n, -1, np.int64)  # pass of a pair's last judgement
+    changed_in = np.full(n, -1, np.int64)  # pass in which a pair last changed
+    npass = -1
     for _ in range(sweeps):
         changed = False
         for parity in range(2):
+            npass += 1
             if constrained:
                 for k in range(n):
                     for j in range(N):
@@ -289,7 +307,13 @@ def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
                     continue
                 r = where[k]
                 kp, kn = max(k - 1, 0), min(k + 1, n - 1)
+                if judged[k] >= 0 and changed_in[kp] < judged[k] and changed_in[k] < judged[k] \
+                        and changed_in[kn] < judged[k]:
+                    continue
+                judged[k] = npass
                 for j in range(N):
+                    if not (active[j] and live[k, j]):
+                        continue
                     for c in range(Ck):
                         if c < C:
                             x = c * N + j
@@ -325,26 +349,30 @@ def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
                         lk[k, c, j] = total
             # decide (after all pairs of this parity are judged with the same neighbours)
             for k in rows:
-                if k % 2 != parity:
+                if k % 2 != parity or judged[k] != npass:
                     continue
                 bj, bgain, bbest = -1, -np.inf, 0
                 for j in range(N):
+                    if not (active[j] and live[k, j]):
+                        continue
                     lc = lk[k, C, j]
                     best, lbest = 0, lk[k, 0, j]
                     for c in range(1, C):
                         if lk[k, c, j] < lbest:
                             best, lbest = c, lk[k, c, j]
-                    better = (lbest < lc - 1e-12 * (1.0 + lc)) and active[j] and live[k, j]
+                    better = lbest < lc - 1e-12 * (1.0 + lc)
                     if better:
                         improvable[k, j] = True
                         if not constrained:
-                            _take(kept, cand, where[k], k, j, best, N)
+                            _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, j, best, N)
+                            changed_in[k] = npass
                             choice[k, j] = best
                             any_better = True
                         elif lc - lbest > bgain:
                             bj, bgain, bbest = j, lc - lbest, best
                 if constrained and bj >= 0:
-                    _take(kept, cand, where[k], k, bj, bbest, N)
+                    _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, bj, bbest, N)
+                    changed_in[k] = npass
                     choice[k, bj] = bbest
                     any_better = True
             changed = changed or any_better
@@ -354,6 +382,7 @@ def _accept_kernel(kept, cand, where, rows, C, active, live, V, A, constrained):
 
 
 @njit(cache=True)
-def _take(kept, cand, r, k, j, c, N):
-    for f in range(kept.shape[0]):
-        kept[f, k, j] = cand[f, r, c * N + j]
+def _take(dA, dB, ps, vs, pe, ve, cand, r, k, j, c, N):
+    x = c * N + j
+    dA[k, j], dB[k, j], ps[k, j] = cand[0, r, x], cand[1, r, x], cand[2, r, x]
+    vs[k, j], pe[k, j], ve[k, j] = cand[3, r, x], cand[4, r, x], cand[5, r, x]
