@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from .connection import (Connection, min_time, min_time1, next_feasible, next_feasible1, next_feasible_vec,
-                         position_range, profile)
+                         position_ranges_kernel, profile, profiles_kernel)
 from .pairs import PairSet
 
 
@@ -107,24 +107,56 @@ def synchronise(pairs: PairSet, vlim, alim, mode: str) -> Timing:
     return constrained(pairs, vlim, alim) if mode == "constrained" else unconstrained(pairs, vlim, alim)
 
 
-def build_connections(pairs: PairSet, timing: Timing, vlim, alim) -> list[list[Connection]]:
-    """The connection profiles, [k][j]; limits (N,) or per connection (n-1, N)."""
+@dataclass
+class ConnectionTable:
+    """All connection profiles of a plan as arrays: connection (k, j) is made of the
+    first ``count[k, j]`` pieces, ``durations[k, j, p]`` long with local coefficients
+    ``coeffs[k, j, p]``; ``quadratic[k, j]`` when it is the report's exact quadratic.
+    ``table[k][j]`` gives it as a :class:`Connection`."""
+
+    durations: np.ndarray  # (n-1, N, 3)
+    coeffs: np.ndarray  # (n-1, N, 3, 4)
+    count: np.ndarray  # (n-1, N)
+    quadratic: np.ndarray  # (n-1, N) bool
+
+    def __len__(self):
+        return self.count.shape[0]
+
+    def connection(self, k: int, j: int) -> Connection:
+        c = int(self.count[k, j])
+        return Connection(self.durations[k, j, :c].copy(), self.coeffs[k, j, :c].copy(),
+                          "quadratic" if self.quadratic[k, j] else "ramp")
+
+    def __getitem__(self, k: int) -> list[Connection]:
+        return [self.connection(k, j) for j in range(self.count.shape[1])]
+
+
+def build_connections(pairs: PairSet, timing: Timing, vlim, alim) -> ConnectionTable:
+    """The connection profiles (:func:`planner.connection.profile` for every connection,
+    in a compiled kernel; the rare ones that need profile's root-finding fallback are
+    computed by profile itself); limits (N,) or per connection (n-1, N)."""
     n, N = pairs.dA.shape
     vlim, alim = connection_limits(vlim, alim, n, N)
-    return [[profile(timing.conn_durations[k, j], *_ends(pairs, k, j), vlim[k, j], alim[k, j]) for j in range(N)]
-            for k in range(n - 1)]
+    f = np.ascontiguousarray
+    T = f(timing.conn_durations, float)
+    ends = [f(a) for a in (pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:])]
+    durs, coeffs = np.zeros((n - 1, N, 3)), np.zeros((n - 1, N, 4 * 3)).reshape(n - 1, N, 3, 4)
+    count, kind = profiles_kernel(T, *ends, f(vlim, float), f(alim, float), durs, coeffs)
+    for k, j in zip(*np.nonzero(kind < 0)):
+        c = profile(T[k, j], *_ends(pairs, k, j), vlim[k, j], alim[k, j])
+        m = len(c.durations)
+        durs[k, j, :m], coeffs[k, j, :m], count[k, j] = c.durations, c.coeffs, m
+        kind[k, j] = 1 if c.kind == "quadratic" else 0
+    return ConnectionTable(durs, coeffs, count, kind == 1)
 
 
-def out_of_bounds(conns: list[list[Connection]], lower, upper) -> list[tuple[int, int]]:
+def out_of_bounds(conns: ConnectionTable, lower, upper) -> list[tuple[int, int]]:
     """(stretch, joint) of every connection that leaves the position bounds."""
-    bad = []
-    for k, row in enumerate(conns):
-        for j, c in enumerate(row):
-            lo, hi = position_range(c)
-            tol = 1e-12 * (1.0 + abs(upper[j] - lower[j]))
-            if lo < lower[j] - tol or hi > upper[j] + tol:
-                bad.append((k, j))
-    return bad
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    lo, hi = position_ranges_kernel(conns.durations, conns.coeffs, conns.count)
+    tol = 1e-12 * (1.0 + np.abs(upper - lower))
+    bad = (lo < lower - tol) | (hi > upper + tol)
+    return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
 
 
 def constrained_total(pairs: PairSet, vlim, alim) -> float:

@@ -319,3 +319,155 @@ def next_feasible1(T, pa, va, pb, vb, V, A, tmin):
     D = pb - pa
     best = _first_root_after(T, np.inf, D, va, vb, V, A, pa, pb, 1.0)
     return _first_root_after(T, best, -D, -va, -vb, V, A, pa, pb, -1.0)
+
+
+@njit(cache=True)
+def _pymax(a, b):
+    # Python's max(a, b): the first argument unless the second is larger
+    return b if b > a else a
+
+
+@njit(cache=True)
+def _pymin(a, b):
+    return b if b < a else a
+
+
+@njit(cache=True)
+def _disp1(vc, T, va, vb, A):
+    return vc * T - ((vc - va) * abs(vc - va) + (vc - vb) * abs(vc - vb)) / (2.0 * A)
+
+
+@njit(cache=True)
+def _coast_velocity1(lo, hi, T, va, vb, A, D):
+    """:func:`_coast_velocity` without its brentq fallback: (v_c, found)."""
+    # the breakpoints strictly inside (lo, hi), sorted
+    b1, b2 = va, vb
+    if b2 < b1:
+        b1, b2 = b2, b1
+    pts = np.empty(4)
+    npts = 1
+    pts[0] = lo
+    for b in (b1, b2):
+        if lo < b and b < hi:
+            pts[npts] = b
+            npts += 1
+    pts[npts] = hi
+    npts += 1
+    x0, x1 = pts[0], pts[npts - 1]
+    for i in range(npts - 1):
+        if _disp1(pts[i + 1], T, va, vb, A) - D >= 0.0:
+            x0, x1 = pts[i], pts[i + 1]
+            break
+    mid = 0.5 * (x0 + x1)
+    sa = 1.0 if mid > va else -1.0
+    sb = 1.0 if mid > vb else -1.0
+    q = -(sa + sb) / (2.0 * A)
+    lin = T + (sa * va + sb * vb) / A
+    c = -(sa * va * va + sb * vb * vb) / (2.0 * A) - D
+    roots = np.empty(2)
+    nr = 0
+    if q == 0.0:
+        if lin != 0.0:
+            roots[0] = -c / lin
+            nr = 1
+    else:
+        disc = lin * lin - 4.0 * q * c
+        if disc < 0.0:
+            disc = 0.0
+        r1 = (-lin - np.copysign(np.sqrt(disc), lin)) / (2.0 * q)
+        roots[0] = r1
+        nr = 1
+        if r1 != 0.0:
+            roots[1] = c / (q * r1)
+            nr = 2
+    tol = 1e-12 * (abs(x0) + abs(x1) + 1e-300)
+    for i in range(nr):
+        r = roots[i]
+        if np.isfinite(r) and x0 - tol <= r and r <= x1 + tol:
+            return _pymin(_pymax(r, x0), x1), True
+    return 0.0, False
+
+
+@njit(cache=True)
+def profiles_kernel(T, pa, va, pb, vb, V, A, durs, coeffs):
+    """:func:`profile` for every connection of the (n-1, N) arrays, in place into ``durs``
+    (n-1, N, 3) and ``coeffs`` (n-1, N, 3, 4), with the same operations. Returns the number
+    of pieces (n-1, N) and the kind: 0 ramp, 1 quadratic, -1 where :func:`profile` needs its
+    brentq fallback (the caller computes those)."""
+    K, N = T.shape
+    count = np.zeros((K, N), np.int64)
+    kind = np.zeros((K, N), np.int64)
+    for k in range(K):
+        for j in range(N):
+            t, a, u, b, w, Vl, Al = T[k, j], pa[k, j], va[k, j], pb[k, j], vb[k, j], V[k, j], A[k, j]
+            D = b - a
+            if t <= 0.0:
+                continue
+            if abs(u + w) > 0 and abs(t - 2.0 * D / (u + w)) <= 1e-12 * t and abs(w - u) <= Al * t * (1 + 1e-12):
+                acc = (w - u) / t
+                durs[k, j, 0] = t
+                coeffs[k, j, 0, 0], coeffs[k, j, 0, 1], coeffs[k, j, 0, 2], coeffs[k, j, 0, 3] = a, u, acc / 2.0, 0.0
+                count[k, j], kind[k, j] = 1, 1
+                continue
+            lo = _pymax(-Vl, 0.5 * (u + w - Al * t))
+            hi = _pymin(Vl, 0.5 * (u + w + Al * t))
+            if hi < lo:
+                lo = _pymin(_pymax(0.5 * (u + w), -Vl), Vl)
+                hi = lo
+            flo, fhi = _disp1(lo, t, u, w, Al) - D, _disp1(hi, t, u, w, Al) - D
+            if flo >= 0:
+                vc = lo
+            elif fhi <= 0:
+                vc = hi
+            else:
+                vc, found = _coast_velocity1(lo, hi, t, u, w, Al, D)
+                if not found:
+                    kind[k, j] = -1
+                    continue
+            t1 = abs(vc - u) / Al
+            t3 = abs(w - vc) / Al
+            t2 = _pymax(t - t1 - t3, 0.0)
+            if t1 + t3 > t:
+                s = t / (t1 + t3)
+                t1, t3 = t1 * s, t3 * s
+            a1 = np.sign(vc - u) * Al
+            a3 = np.sign(w - vc) * Al
+            p, v = a, u
+            c = 0
+            for q in range(3):
+                dur, acc = (t1, a1) if q == 0 else ((t2, 0.0) if q == 1 else (t3, a3))
+                if dur <= 0.0:
+                    continue
+                durs[k, j, c] = dur
+                coeffs[k, j, c, 0], coeffs[k, j, c, 1], coeffs[k, j, c, 2], coeffs[k, j, c, 3] = p, v, acc / 2.0, 0.0
+                c += 1
+                p = p + v * dur + 0.5 * acc * dur * dur
+                v = v + acc * dur
+            if c == 0:
+                durs[k, j, 0] = t
+                coeffs[k, j, 0, 0], coeffs[k, j, 0, 1], coeffs[k, j, 0, 2], coeffs[k, j, 0, 3] = a, u, 0.0, 0.0
+                c = 1
+            count[k, j] = c
+    return count, kind
+
+
+@njit(cache=True)
+def position_ranges_kernel(durs, coeffs, count):
+    """:func:`position_range` of every connection of :func:`profiles_kernel`'s output."""
+    K, N = count.shape
+    lo, hi = np.full((K, N), np.inf), np.full((K, N), -np.inf)
+    for k in range(K):
+        for j in range(N):
+            a, b = lo[k, j], hi[k, j]
+            for p in range(count[k, j]):
+                d = durs[k, j, p]
+                c0, c1, c2 = coeffs[k, j, p, 0], coeffs[k, j, p, 1], coeffs[k, j, p, 2]
+                e = c0 + c1 * d + c2 * d * d
+                a, b = _pymin(_pymin(a, c0), e), _pymax(_pymax(b, c0), e)
+                if c2 != 0.0:
+                    ts = -c1 / (2 * c2)
+                    if 0.0 < ts and ts < d:
+                        x = c0 + c1 * ts + c2 * ts * ts
+                        a, b = _pymin(a, x), _pymax(b, x)
+            lo[k, j], hi[k, j] = a, b
+    return lo, hi

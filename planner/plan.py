@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .bounds import va_lower_bound
-from .compensation import Timing, build_connections, out_of_bounds, synchronise
+from .compensation import ConnectionTable, Timing, build_connections, out_of_bounds, synchronise
 from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InvalidProblem
 from .layout import ClampedSpline, knot_positions, knot_times
@@ -25,7 +25,7 @@ from .pairs import PairSet
 from .problem import Problem
 from .scaling import scale_factor
 from .search import Fitter, SearchStats, run_search
-from .trajectory import Trajectory, TrajectoryBuilder
+from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
 from .verify import Verification, verify
 
 
@@ -96,25 +96,27 @@ def assumed_intervals(via, vlim, alim, jlim) -> np.ndarray:
     return h0 * float(K.max())
 
 
-def _assemble(pairs: PairSet, timing: Timing, conns, names) -> Trajectory:
+def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> Trajectory:
+    """Pair k's cubics, connection k, pair k+1's ..., anchored at the via instants (the
+    steps of :class:`TrajectoryBuilder`, run by a compiled kernel over all joints)."""
     n, N = pairs.dA.shape
-    tb = TrajectoryBuilder(N)
+    f = np.ascontiguousarray
+    breaks, coeffs, kinds, counts = assemble_kernel(
+        f(pairs.dA, float), f(pairs.cA, float), f(pairs.dB, float), f(pairs.cB, float), f(pairs.p_end[n - 1], float),
+        conns.durations, conns.coeffs, conns.count, conns.quadratic, f(timing.via_times, float),
+        f(timing.dwell, float), float(timing.total_time))
+    bs, cs, ks = [], [], []
     for j in range(N):
-        tb.add(j, pairs.dA[0, j], pairs.cA[0, j], "cubic")
-        tb.add(j, pairs.dB[0, j], pairs.cB[0, j], "cubic")
-        for k in range(n - 1):
-            c = conns[k][j]
-            for d, cf in zip(c.durations, c.coeffs):
-                tb.add(j, d, cf, "quadratic" if c.kind == "quadratic" else "connection")
-            tb.add(j, pairs.dA[k + 1, j], pairs.cA[k + 1, j], "cubic")
-            if k + 1 < n - 1:
-                tb.anchor(j, timing.via_times[j, k + 1])
-            tb.add(j, pairs.dB[k + 1, j], pairs.cB[k + 1, j], "cubic")
-        tb.anchor(j, timing.via_times[j, n - 1])
-        if timing.dwell[j] > 0:
-            tb.add(j, timing.dwell[j], [pairs.p_end[n - 1, j], 0.0, 0.0, 0.0], "dwell")
-        tb.anchor(j, timing.total_time)
-    return tb.build(timing.via_times, names)
+        m = int(counts[j])
+        if m == 0:  # a joint that never moves: one constant piece over the whole plan
+            bs.append(np.zeros(2))
+            cs.append(np.zeros((1, 4)))
+            ks.append(["dwell"])
+            continue
+        bs.append(breaks[j, :m + 1].copy())
+        cs.append(coeffs[j, :m].copy())
+        ks.append([KIND_NAMES[x] for x in kinds[j, :m].tolist()])
+    return Trajectory(bs, cs, ks, np.asarray(timing.via_times, float), list(names))
 
 
 def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None):
