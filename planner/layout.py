@@ -117,9 +117,19 @@ class ClampedSpline:
             th = th[:, None]
         K = th.shape[1]
         v0, a0, v1, a1 = (np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (K,))) for x in (v0, a0, v1, a1))
+        M = _solve_kernel(th, self.h, self._ends, *self._lu, v0, a0, v1, a1)
         coeffs = np.empty((self.m - 1, K, 4))
-        _fit_kernel(th, self.h, self._ends, *self._lu, v0, a0, v1, a1, coeffs)
+        _coeffs_kernel(th, M, self.h, coeffs)
         return th, coeffs
+
+    def solve(self, theta: np.ndarray):
+        """The knot positions with the free ones filled in and the knot accelerations M,
+        both (m, K), for zero velocity and acceleration at both ends (the search's fits):
+        :meth:`fit` without the coefficients, which :func:`planner.pairs.pair_coeffs`
+        computes for the pairs it needs (same operations)."""
+        th = np.array(theta, dtype=float, copy=True)
+        z = np.zeros(th.shape[1])
+        return th, _solve_kernel(th, self.h, self._ends, *self._lu, z, z, z, z)
 
 
 def _gtsv_factor(dl, d, du):
@@ -169,17 +179,22 @@ def _gtsv_apply(B, swap, fact, d, du, dl):
         else:
             for j in range(K):
                 B[i + 1, j] = B[i + 1, j] - f * B[i, j]
+    # (dgtsv runs the back substitution column by column; the columns are independent, so
+    # running it row by row does the same operations)
     for j in range(K):
         B[n - 1, j] = B[n - 1, j] / d[n - 1]
+    for j in range(K):
         B[n - 2, j] = (B[n - 2, j] - du[n - 2] * B[n - 1, j]) / d[n - 2]
-        for i in range(n - 3, -1, -1):
+    for i in range(n - 3, -1, -1):
+        for j in range(K):
             B[i, j] = (B[i, j] - du[i] * B[i + 1, j] - dl[i] * B[i + 2, j]) / d[i]
 
 
 @njit(cache=True)
-def _fit_kernel(th, h, ends, swap, fact, d, du, dl, v0, a0, v1, a1, coeffs):
-    """:meth:`ClampedSpline.fit` on ``th`` (m, K), in place, element by element with the
-    operations of the numpy version (which it replaced)."""
+def _solve_kernel(th, h, ends, swap, fact, d, du, dl, v0, a0, v1, a1):
+    """:meth:`ClampedSpline.fit` on ``th`` (m, K) up to the accelerations M (returned; the
+    free knots are filled in ``th``), element by element with the operations of the numpy
+    version (which it replaced)."""
     m, K = th.shape
     h0, h0s, h1, h1s, b1, b2 = ends[0], ends[1], ends[2], ends[3], ends[4], ends[5]
     c1, c2 = np.empty(K), np.empty(K)
@@ -200,6 +215,12 @@ def _fit_kernel(th, h, ends, swap, fact, d, du, dl, v0, a0, v1, a1, coeffs):
     for j in range(K):
         th[1, j] = c1[j] + b1 * M[1, j]
         th[m - 2, j] = c2[j] + b2 * M[m - 2, j]
+    return M
+
+
+@njit(cache=True)
+def _coeffs_kernel(th, M, h, coeffs):
+    m, K = th.shape
     for i in range(m - 1):
         hh = h[i]
         for j in range(K):

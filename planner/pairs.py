@@ -96,14 +96,27 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
     n = (m1 + 1) // 3
     rows = np.arange(n) if rows is None else np.asarray(rows)
     rows = rows.astype(np.int64, copy=False)
+    pc = np.ascontiguousarray(np.stack([coeffs[3 * rows], coeffs[3 * rows + 1]], axis=1), float)
+    return build_pair_rows(pc, h, rows, n, vlim, alim, jlim, lower, upper, via)
+
+
+def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vlim, alim, jlim, lower, upper,
+                    via: np.ndarray | None = None, need: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
+    """:func:`build_pairs` on the cubics of the pairs in ``rows`` only: ``pc`` (R, 2, K, 4)
+    holds the coefficients of sub-intervals 3k and 3k+1 of every pair k in ``rows`` (see
+    :func:`pair_coeffs`). With ``need`` (R, K), only the entries where it is True are
+    computed (the others are zero and mean nothing)."""
+    R, K = pc.shape[0], pc.shape[2]
+    rows = np.asarray(rows).astype(np.int64, copy=False)
+    need = np.ones((R, K), bool) if need is None else np.ascontiguousarray(need, bool)
     lim = [np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (K,))) for x in (vlim, alim, jlim, lower, upper)]
     h = np.asarray(h, float)
-    loA, hiB, K1, K2, K3 = _contract(coeffs, h, rows, n, lim[0], lim[1], lim[2])
+    loA, hiB, K1, K2, K3 = _contract(pc, h, rows, n, lim[0], lim[1], lim[2], need)
     Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))
     Ks = np.where(Kf > 0.0, Kf, 1.0)
     powers = Ks[..., None] ** np.arange(4)
     stop_via = np.zeros((0, K)) if via is None else np.asarray(via, float)
-    out = _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], stop_via, via is not None)
+    out = _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], stop_via, via is not None, need)
     return PairSet(*out[:12]), out[12]
 
 
@@ -180,16 +193,18 @@ def _position_range(c, lo, hi):
 
 
 @njit(cache=True)
-def _contract(coeffs, h, rows, n, vlim, alim, jlim):
+def _contract(pc, h, rows, n, vlim, alim, jlim, need):
     """Contraction (III.3) and the ratios K1, K2, K3 of eqs. (14)-(16) of the kept parts."""
-    R, K = rows.shape[0], coeffs.shape[1]
-    loA, hiB = np.empty((R, K)), np.empty((R, K))
-    K1, K2, K3 = np.empty((R, K)), np.empty((R, K)), np.empty((R, K))
+    R, K = rows.shape[0], pc.shape[2]
+    loA, hiB = np.zeros((R, K)), np.zeros((R, K))
+    K1, K2, K3 = np.zeros((R, K)), np.zeros((R, K)), np.zeros((R, K))
     for i in range(R):
         k = rows[i]
         hA, hB = h[3 * k], h[3 * k + 1]
         for j in range(K):
-            cA, cB = coeffs[3 * k, j], coeffs[3 * k + 1, j]
+            if not need[i, j]:
+                continue
+            cA, cB = pc[i, 0, j], pc[i, 1, j]
             lo = 0.0 if k == 0 else _peak_time(cA, hA, True)
             hi = hB if k == n - 1 else _peak_time(cB, hB, False)
             loA[i, j], hiB[i, j] = lo, hi
@@ -204,23 +219,25 @@ def _contract(coeffs, h, rows, n, vlim, alim, jlim):
 
 
 @njit(cache=True)
-def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace):
+def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace, need):
     """The kept parts scaled by K (eqs. 18-27), their end states, position ranges,
     vanished intervals and validity; with ``replace``, invalid pairs become the stop pairs
     on ``via``."""
-    R, K = rows.shape[0], coeffs.shape[1]
-    kA, kB = np.empty((R, K, 4)), np.empty((R, K, 4))
-    dA, dB = np.empty((R, K)), np.empty((R, K))
-    p_start, v_start, p_end, v_end = np.empty((R, K)), np.empty((R, K)), np.empty((R, K)), np.empty((R, K))
-    pmin, pmax = np.empty((R, K)), np.empty((R, K))
-    vanished = np.empty((R, K), np.int64)
-    valid = np.empty((R, K), np.bool_)
+    R, K = rows.shape[0], pc.shape[2]
+    kA, kB = np.zeros((R, K, 4)), np.zeros((R, K, 4))
+    dA, dB = np.zeros((R, K)), np.zeros((R, K))
+    p_start, v_start, p_end, v_end = np.zeros((R, K)), np.zeros((R, K)), np.zeros((R, K)), np.zeros((R, K))
+    pmin, pmax = np.zeros((R, K)), np.zeros((R, K))
+    vanished = np.zeros((R, K), np.int64)
+    valid = np.ones((R, K), np.bool_)
     stop = np.zeros((R, K), np.bool_)
     for i in range(R):
         k = rows[i]
         hA = h[3 * k]
         for j in range(K):
-            cA, cB = coeffs[3 * k, j], coeffs[3 * k + 1, j]
+            if not need[i, j]:
+                continue
+            cA, cB = pc[i, 0, j], pc[i, 1, j]
             lo, hi, Kij, s = loA[i, j], hiB[i, j], Kf[i, j], Ks[i, j]
             moving = Kij > 0.0
             rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
@@ -252,3 +269,23 @@ def _scale(coeffs, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, repl
                 vanished[i, j] = 2
                 stop[i, j] = True
     return kA, dA, kB, dB, p_start, v_start, p_end, v_end, pmin, pmax, vanished, stop, valid
+
+
+@njit(cache=True)
+def pair_coeffs(th, M, h, rows):
+    """The coefficients of the two cubics (sub-intervals 3k and 3k+1) of every pair k in
+    ``rows``, (R, 2, K, 4), from the knot positions and accelerations of
+    :meth:`planner.layout.ClampedSpline.solve`, with the operations of
+    :meth:`~planner.layout.ClampedSpline.fit`."""
+    R, K = rows.shape[0], th.shape[1]
+    out = np.empty((R, 2, K, 4))
+    for r in range(R):
+        for q in range(2):
+            i = 3 * rows[r] + q
+            hh = h[i]
+            for j in range(K):
+                out[r, q, j, 0] = th[i, j]
+                out[r, q, j, 1] = (th[i + 1, j] - th[i, j]) / hh - hh * (2.0 * M[i, j] + M[i + 1, j]) / 6.0
+                out[r, q, j, 2] = M[i, j] / 2.0
+                out[r, q, j, 3] = (M[i + 1, j] - M[i, j]) / (6.0 * hh)
+    return out

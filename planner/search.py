@@ -30,7 +30,7 @@ from numba import njit
 from .connection import min_time, min_time1, next_feasible1
 from .compensation import constrained_total
 from .layout import ClampedSpline, knot_positions, knot_times
-from .pairs import PairSet, build_pairs, stop_pairs
+from .pairs import PairSet, build_pair_rows, pair_coeffs, stop_pairs
 
 N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
 MAX_PHASES = 8
@@ -65,12 +65,13 @@ class Fitter:
         st = self.stops
         self.stop6 = np.stack([st.dA, st.dB, st.p_start, st.v_start, st.p_end, st.v_end])
 
-    def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray, rows=None) -> PairSet:
+    def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray, rows=None, need=None) -> PairSet:
         """Pairs of the spline whose pair k has its outer knots shifted by the offsets.
 
         ``o_same``/``o_apart`` are (n, K), ``cols`` (K,) the joint of every column; only
-        the pairs in ``rows`` are contracted and scaled (all by default). Pairs that leave
-        the position bounds are replaced by stop pairs (in the kernel of build_pairs).
+        the pairs in ``rows`` are contracted and scaled (all by default), and with ``need``
+        (len(rows), K) only those entries. Pairs that leave the position bounds are
+        replaced by stop pairs (in the kernel of build_pairs).
         """
         th = self.base[:, cols].copy()
         th[self.left[1:]] += (o_same - o_apart)[1:]
@@ -78,9 +79,11 @@ class Fitter:
         lo, hi = self.lower[cols], self.upper[cols]
         th = np.clip(th, lo, hi)
         th[self.left[0]] = self.base[self.left[0], cols]
-        _, coeffs = self.spline.fit(th)
-        pairs, _ = build_pairs(coeffs, self.h, self.vlim[cols], self.alim[cols], self.jlim[cols], lo, hi, rows,
-                               self.via[:, cols])
+        th, M = self.spline.solve(th)
+        rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
+        pc = pair_coeffs(th, M, self.h, rows)
+        pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
+                                   hi, self.via[:, cols], need)
         return pairs
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
@@ -216,7 +219,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
         rows = np.flatnonzero((live & active[None, :]).any(axis=1))
         # Only the active joints' candidates can be taken (the others are not judged).
         fcols = np.flatnonzero(active[allcols])
-        fitted = fitter.fit(cs[:, fcols], ca[:, fcols], allcols[fcols], rows)
+        need = live[rows][:, allcols[fcols]]  # the (pair, joint) entries that are judged
+        fitted = fitter.fit(cs[:, fcols], ca[:, fcols], allcols[fcols], rows, need)
         kept, choice, improvable = _accept(fitter, kept, fitted, fcols, C, active, mode, live, rows)
         idle = np.where(improvable, 0, idle + 1)
         live &= idle < PATIENCE
