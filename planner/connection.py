@@ -250,7 +250,7 @@ def next_feasible_vec(T, pa, va, pb, vb, V, A, tmin=None):
 # search iteration). Same operations in the same order as the vectorised versions, so the
 # results agree bit for bit.
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def dmax1(T, va, vb, V, A):
     vp = 0.5 * (A * T + va + vb)
     if vp <= V:
@@ -259,7 +259,7 @@ def dmax1(T, va, vb, V, A):
     return (2.0 * V * V - va * va - vb * vb) / (2.0 * A) + V * (T - Tcap)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def min_time1(pa, va, pb, vb, V, A):
     """Scalar :func:`min_time`."""
     D = pb - pa
@@ -276,7 +276,7 @@ def min_time1(pa, va, pb, vb, V, A):
     return max(T, T0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def is_feasible1(T, pa, va, pb, vb, V, A):
     """Scalar :func:`is_feasible` (rtol 1e-9)."""
     rtol = 1e-9
@@ -289,7 +289,7 @@ def is_feasible1(T, pa, va, pb, vb, V, A):
     return (-dmax1(Tc, -va, -vb, V, A) <= D + scale) and (D <= dmax1(Tc, va, vb, V, A) + scale)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _first_root_after(t, best, D, va, vb, V, A, pa, pb, sgn):
     # The roots of Dmax(T; va, vb) = D (as _roots_dmax_vec) above t that are feasible
     # durations of the connection (pa, sgn*va) -> (pb, sgn*vb); the smallest so far is best.
@@ -309,7 +309,7 @@ def _first_root_after(t, best, D, va, vb, V, A, pa, pb, sgn):
     return best
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def next_feasible1(T, pa, va, pb, vb, V, A, tmin):
     """Scalar :func:`next_feasible_vec` with the shortest duration ``tmin`` given; inf when
     no candidate is feasible (as the vectorised version)."""
@@ -321,18 +321,18 @@ def next_feasible1(T, pa, va, pb, vb, V, A, tmin):
     return _first_root_after(T, best, -D, -va, -vb, V, A, pa, pb, -1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pymax(a, b):
     # Python's max(a, b): the first argument unless the second is larger
     return b if b > a else a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pymin(a, b):
     return b if b < a else a
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _disp1(vc, T, va, vb, A):
     return vc * T - ((vc - va) * abs(vc - va) + (vc - vb) * abs(vc - vb)) / (2.0 * A)
 

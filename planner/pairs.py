@@ -120,27 +120,27 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
     return PairSet(*out[:12]), out[12]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _value(c, s):
     return c[0] + s * (c[1] + s * (c[2] + s * c[3]))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _velocity(c, s):
     return c[1] + s * (2.0 * c[2] + 3.0 * s * c[3])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _acceleration(c, s):
     return 2.0 * c[2] + 6.0 * s * c[3]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _vertex(c):
     return -c[2] / (3.0 * c[3]) if c[3] != 0.0 else np.nan
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _peak_time(c, h, prefer_end):
     # planner.contraction.peak_time for one cubic
     tv = _vertex(c)
@@ -159,7 +159,7 @@ def _peak_time(c, h, prefer_end):
     return t0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _max_abs_velocity(c, lo, hi):
     # planner.poly.max_abs_velocity for one cubic
     tv = _vertex(c)
@@ -170,7 +170,7 @@ def _max_abs_velocity(c, lo, hi):
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _position_range(c, lo, hi):
     # planner.poly.position_range for one cubic
     a, b, cc = 3.0 * c[3], 2.0 * c[2], c[1]

@@ -253,7 +253,7 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _others_max(st, k, j, N):
     """The largest stretch of row k over the joints other than j (0 for one joint)."""
     m = 0.0
@@ -385,7 +385,7 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
     return choice, improvable
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _take(dA, dB, ps, vs, pe, ve, cand, r, k, j, c, N):
     x = c * N + j
     dA[k, j], dB[k, j], ps[k, j] = cand[0, r, x], cand[1, r, x], cand[2, r, x]
