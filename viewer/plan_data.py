@@ -1,0 +1,235 @@
+"""A plan as the viewer draws it: the response JSON of ``POST /plan`` turned into arrays.
+
+Everything is computed once, when a plan arrives: the exact joint trajectory (from the
+response's polynomial ``pieces``, never from the sampled convenience arrays), the profiles of
+the report's figures 8 to 15 on a plot grid, the limits to draw against them, the via-point
+configurations and the flange positions at them and along the path (Pinocchio forward
+kinematics on the robot's model). No viser here: this module is plain numpy + planner.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from planner.robots import get_robot, load_model, robot_names
+from planner.robots.model import flange_frame
+from planner.schema import PlanRequest
+
+PROFILES = ("position", "velocity", "acceleration", "jerk", "torque")
+_DERIVATIVE = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}
+PLOT_POINTS = 300  # per profile: enough for the figures, small enough to resend at a few Hz
+PATH_POINTS = 240  # flange path samples
+
+
+@dataclass(frozen=True)
+class JointPieces:
+    """One joint's trajectory: value(t) = sum_k coeffs[p, k] (t - breaks[p])^k on piece p."""
+
+    breaks: np.ndarray  # (P+1,)
+    coeffs: np.ndarray  # (P, K), zero-padded to the longest piece
+
+    def evaluate(self, t, derivative: int = 0) -> np.ndarray:
+        t = np.atleast_1d(np.asarray(t, float))
+        p = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, len(self.coeffs) - 1)
+        dt = t - self.breaks[p]
+        c = self.coeffs[p]
+        out = np.zeros_like(t)
+        for k in range(self.coeffs.shape[1] - 1, derivative - 1, -1):  # Horner on the derivative
+            out = out * dt + c[:, k] * (math.factorial(k) / math.factorial(k - derivative))
+        return out
+
+
+@dataclass(frozen=True)
+class ProfileLimits:
+    """Limits drawn on the profiles, in the plan's units; ``inferred`` when no request came
+    with the plan and the limits were read back from ``report.checks.max_ratio``."""
+
+    lower: np.ndarray
+    upper: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    jerk: np.ndarray
+    torque: np.ndarray | None
+    inferred: bool = False
+
+    def band(self, profile: str, joint: int) -> tuple[float, float] | None:
+        if profile == "position":
+            return float(self.lower[joint]), float(self.upper[joint])
+        values = getattr(self, profile)
+        if values is None:
+            return None
+        return -float(values[joint]), float(values[joint])
+
+
+@dataclass
+class ViewerPlan:
+    plan_id: str
+    robot: str
+    units: str
+    mode: str
+    total_time: float
+    joint_names: list[str]
+    pieces: list[JointPieces]
+    via_times: np.ndarray  # (N, n)
+    via_q: np.ndarray  # (n, N) rad: the via-point configurations
+    t: np.ndarray  # plot grid (s)
+    profiles: dict[str, np.ndarray]  # name -> (len(t), N), plan units (torque N m)
+    limits: ProfileLimits
+    flange_via: np.ndarray  # (n, 3) m, in the robot's base frame
+    flange_path: np.ndarray  # (PATH_POINTS, 3)
+    report: dict = field(repr=False)
+    torque_note: str = ""
+
+    @property
+    def unit_factor(self) -> float:
+        return math.pi / 180.0 if self.units == "deg" else 1.0
+
+    @property
+    def label(self) -> str:
+        return f"{self.plan_id[:8]} · {self.robot} · {self.total_time:.2f} s"
+
+    def q(self, t: float) -> np.ndarray:
+        """Joint positions (rad) at time t, from the exact pieces."""
+        t = min(max(float(t), 0.0), self.total_time)
+        return np.array([jp.evaluate(t)[0] for jp in self.pieces]) * self.unit_factor
+
+    def summary_markdown(self) -> str:
+        rep = self.report
+        checks = rep["checks"]
+        worst = {k: max(v) for k, v in checks["max_ratio"].items() if v}
+        names = {"velocity": "v", "acceleration": "a", "jerk": "j", "torque": "τ"}
+        ratios = ", ".join(f"{names.get(k, k)} {v:.3f}" for k, v in worst.items())
+        lines = [
+            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {len(self.via_q)} via-points",
+            "",
+            "| | |",
+            "|---|---|",
+            f"| total time | **{self.total_time:.3f} s** |",
+            f"| lower bound | {rep['lower_bound']:.3f} s |",
+            f"| gap | {rep['gap']:.3f} |",
+            f"| checks | {'ok' if checks['ok'] else 'FAILED'} |",
+            f"| max \\|x\\|/limit | {ratios} |",
+            f"| computed in | {rep['compute_ms']:.0f} ms |",
+        ]
+        for v in checks.get("violations", [])[:5]:
+            lines.append(f"\n- violation: {v}")
+        if self.limits.inferred:
+            lines.append("\n_Limits read back from report.checks.max_ratio (no request given)._")
+        if self.torque_note:
+            lines.append(f"\n_{self.torque_note}_")
+        return "\n".join(lines)
+
+
+def robot_for_joints(joint_names) -> str:
+    """The registered robot whose joint names are these (a saved response names no robot)."""
+    for name in robot_names():
+        if tuple(get_robot(name).joint_names) == tuple(joint_names):
+            return name
+    raise ValueError(f"no registered robot has the joints {list(joint_names)}; pass the robot's name")
+
+
+def flange_positions(robot: str, q: np.ndarray) -> np.ndarray:
+    """Flange positions (m, base frame) at the configurations ``q`` (K, N) in rad:
+    Pinocchio forwardKinematics + updateFramePlacements on the robot's model."""
+    import pinocchio as pin
+
+    model = load_model(robot)
+    data = model.createData()
+    frame = model.getFrameId(flange_frame(robot))
+    out = np.empty((len(q), 3))
+    for i, qi in enumerate(np.asarray(q, float)):
+        pin.forwardKinematics(model, data, qi)
+        pin.updateFramePlacements(model, data)
+        out[i] = data.oMf[frame].translation
+    return out
+
+
+def _torques(robot: str, q, qd, qdd) -> np.ndarray:
+    """Inverse dynamics (RNEA) of the unloaded model, rad and SI in, N m out."""
+    import pinocchio as pin
+
+    model = load_model(robot)
+    data = model.createData()
+    return np.array([pin.rnea(model, data, a, b, c).copy() for a, b, c in zip(q, qd, qdd)])
+
+
+def _request_limits(req: PlanRequest) -> ProfileLimits:
+    f = req.unit_factor
+    lower, upper = req.position_bounds_rad()
+    lim = req.limits
+    torque = lim.torque if lim.torque is not None else get_robot(req.robot).effort
+    return ProfileLimits(lower / f, upper / f, np.asarray(lim.velocity, float), np.asarray(lim.acceleration, float),
+                         np.asarray(lim.jerk, float), np.asarray(torque, float))
+
+
+def _inferred_limits(robot: str, units: str, profiles: dict, max_ratio: dict) -> ProfileLimits:
+    """limit = max |x| / (max |x| / limit), per joint, from the verifier's ratios."""
+    f = math.pi / 180.0 if units == "deg" else 1.0
+    info = get_robot(robot)
+
+    def back(name):
+        ratio = max_ratio.get(name)
+        if ratio is None or name not in profiles:
+            return None
+        peak = np.abs(profiles[name]).max(axis=0)
+        ratio = np.asarray(ratio, float)
+        return np.where(ratio > 1e-9, peak / np.maximum(ratio, 1e-9), np.nan)
+
+    return ProfileLimits(info.lower / f, info.upper / f, back("velocity"), back("acceleration"), back("jerk"),
+                         back("torque"), inferred=True)
+
+
+def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id: str | None = None,
+              robot: str | None = None) -> ViewerPlan:
+    """The viewer's arrays for one response of ``POST /plan`` (a dict of its JSON).
+
+    ``request``: the request it answers, for the limits; without it they are read back from
+    the verifier's ratios. ``robot``: the robot's name (the response names only its joints).
+    """
+    if isinstance(request, dict):
+        request = PlanRequest.model_validate(request)
+    if robot is None:
+        robot = request.robot if request is not None else robot_for_joints(response["joint_names"])
+    units = response["units"]
+    f = math.pi / 180.0 if units == "deg" else 1.0
+    T = float(response["total_time"])
+    pieces = []
+    for row in response["pieces"]:
+        K = max(len(p["coeffs"]) for p in row)
+        coeffs = np.zeros((len(row), K))
+        for i, p in enumerate(row):
+            coeffs[i, :len(p["coeffs"])] = p["coeffs"]
+        breaks = np.array([row[0]["t0"]] + [p["t1"] for p in row], float)
+        pieces.append(JointPieces(breaks, coeffs))
+    N = len(pieces)
+    via_times = np.asarray(response["via_times"], float)
+    via_q = np.array([[pieces[j].evaluate(via_times[j, i])[0] for j in range(N)]
+                      for i in range(via_times.shape[1])]) * f
+
+    t = np.linspace(0.0, T, PLOT_POINTS)
+    profiles = {name: np.stack([jp.evaluate(t, d) for jp in pieces], axis=1) for name, d in _DERIVATIVE.items()}
+    samples = response.get("samples") or {}
+    torque_note = ""
+    if samples.get("torque"):
+        st = np.asarray(samples["t"], float)
+        tau = np.asarray(samples["torque"], float)
+        profiles["torque"] = np.stack([np.interp(t, st, tau[:, j]) for j in range(N)], axis=1)
+    else:
+        try:
+            profiles["torque"] = _torques(robot, *(profiles[k] * f for k in ("position", "velocity", "acceleration")))
+            torque_note = "Torque computed by the viewer (RNEA, unloaded model): the plan carries none."
+        except Exception:  # a robot without a dynamic model: no torque panel data
+            torque_note = "No torque: the plan carries none and the robot has no dynamic model."
+
+    limits = _request_limits(request) if request is not None else \
+        _inferred_limits(robot, units, profiles, response["report"]["checks"]["max_ratio"])
+    path_t = np.linspace(0.0, T, PATH_POINTS)
+    path_q = np.stack([jp.evaluate(path_t) for jp in pieces], axis=1) * f
+    return ViewerPlan(
+        plan_id=plan_id or response.get("id") or "plan", robot=robot, units=units, mode=response["mode"],
+        total_time=T, joint_names=list(response["joint_names"]), pieces=pieces, via_times=via_times, via_q=via_q,
+        t=t, profiles=profiles, limits=limits, flange_via=flange_positions(robot, via_q),
+        flange_path=flange_positions(robot, path_q), report=response["report"], torque_note=torque_note)
