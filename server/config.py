@@ -24,8 +24,12 @@ class Settings(BaseSettings):
 
     host: str = Field("127.0.0.1", description="address `ocqs serve` binds")
     port: int = Field(8000, ge=0, le=65535, description="port `ocqs serve` binds")
-    viewer: bool = Field(False, description="serve the browser viewer (built separately)")
-    viewer_port: int = Field(8080, ge=0, le=65535, description="port of the browser viewer")
+    viewer: bool = Field(False, description="start the 3D viewer (viser) in the lifespan, on its own port")
+    viewer_port: int = Field(8080, ge=0, le=65535,
+                             description="port the viewer asks for (the next free one if busy; /health shows the real one)")
+    viewer_host: str = Field("127.0.0.1", description="address the viewer binds")
+    viewer_example: bool = Field(True, description="with the viewer on, plan the report's PUMA case at start so "
+                                                   "that the viewer shows it at once")
     max_request_bytes: int = Field(1 << 20, gt=0, description="largest accepted request body (bytes); more is 413")
     plan_time_budget: float = Field(30.0, gt=0, description="seconds one plan may compute before the client gets 503")
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list,

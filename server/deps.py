@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import Depends, Request
 
@@ -23,6 +23,12 @@ def get_store(request: Request) -> PlanStore:
     return request.app.state.store
 
 
+def get_viewer(request: Request):
+    """The running viewer (:class:`viewer.PlanViewer`), or None when it is off."""
+    return getattr(request.app.state, "viewer", None)
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PoolDep = Annotated[PlanningPool, Depends(get_pool)]
 StoreDep = Annotated[PlanStore, Depends(get_store)]
+ViewerDep = Annotated[Any, Depends(get_viewer)]

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import logging
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.staticfiles import StaticFiles
 
 from planner.robots import get_robot, robot_names
 from planner.schema import PUMA_EXAMPLE
@@ -15,9 +17,10 @@ from planner.schema import PUMA_EXAMPLE
 from . import __version__, errors
 from .config import Settings
 from .middleware import BodySizeLimit, ErrorGuard
-from .routers import health, plan, plans, robots
+from .routers import health, page, plan, plans, robots
 from .services.planning import PlanningPool
 from .services.store import PlanStore
+from .services.viewer import plan_the_example, start_viewer
 
 log = logging.getLogger("ocqs.server")
 
@@ -44,16 +47,26 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.store = PlanStore(settings.stored_plans, settings.stored_plans_bytes)
         log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes", __version__,
                  settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes)
+        app.state.viewer = start_viewer(settings) if settings.viewer else None
+        example = None
+        if app.state.viewer is not None and settings.viewer_example:
+            example = asyncio.create_task(plan_the_example(app))
         try:
             yield
         finally:
+            if example is not None:
+                example.cancel()
             app.state.pool.shutdown()
+            if app.state.viewer is not None:
+                await asyncio.to_thread(app.state.viewer.close)
 
     app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
+    app.state.viewer = None
     errors.install(app)
-    for module in (plan, plans, robots, health):
+    for module in (plan, plans, robots, health, page):
         app.include_router(module.router)
+    app.mount("/static", StaticFiles(directory=page.STATIC), name="static")
     # Added innermost first: ErrorGuard wraps everything, CORS headers go on 413s too.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
     if settings.cors_origins:

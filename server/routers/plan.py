@@ -9,7 +9,7 @@ from fastapi import APIRouter, Body, Request, Response
 
 from planner.schema import PUMA_EXAMPLE, PlanRequest
 
-from ..deps import PoolDep, SettingsDep, StoreDep
+from ..deps import PoolDep, SettingsDep, StoreDep, ViewerDep
 from ..schemas import ErrorMessage, PlanResult, ValidationErrors
 from ..services.planning import compute_plan
 
@@ -41,12 +41,14 @@ _EXAMPLES = {
     },
 )
 async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)], request: Request, pool: PoolDep,
-                    store: StoreDep, settings: SettingsDep) -> Response:
+                    store: StoreDep, settings: SettingsDep, viewer: ViewerDep) -> Response:
     """Plan, verify and return the trajectory. The response is the contract's `PlanResponse`
     plus the `id` under which the plan is kept (also in the `X-Plan-Id` header)."""
     plan_id = uuid.uuid4().hex
     stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
     store.put(stored)
+    if viewer is not None:  # returns at once; the viewer thread reads the plan within a frame
+        viewer.submit(stored.body, req, plan_id, req.robot)
     # The JSON was made in the planning thread; return it as it is.
     return Response(stored.body, media_type="application/json",
                     headers={"X-Plan-Id": plan_id, "Location": f"/plans/{plan_id}"})
