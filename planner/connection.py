@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.optimize import brentq
 
 _EPS = 1e-12
 
@@ -193,6 +192,8 @@ def _coast_velocity(f, lo, hi, T, va, vb, A, D):
     for r in roots:
         if np.isfinite(r) and x0 - tol <= r <= x1 + tol:
             return min(max(r, x0), x1)
+    from scipy.optimize import brentq  # rare; imported here to keep scipy out of the import time
+
     return brentq(f, lo, hi, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
