@@ -109,7 +109,7 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
     R, K = pc.shape[0], pc.shape[2]
     rows = np.asarray(rows).astype(np.int64, copy=False)
     need = np.ones((R, K), bool) if need is None else np.ascontiguousarray(need, bool)
-    lim = [np.ascontiguousarray(np.broadcast_to(np.asarray(x, float), (K,))) for x in (vlim, alim, jlim, lower, upper)]
+    lim = [np.array(np.broadcast_to(np.asarray(x, float), (K,))) for x in (vlim, alim, jlim, lower, upper)]
     h = np.asarray(h, float)
     loA, hiB, K1, K2, K3 = _contract(pc, h, rows, n, lim[0], lim[1], lim[2], need)
     Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))

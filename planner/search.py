@@ -296,15 +296,19 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
         for parity in range(2):
             npass += 1
             if constrained:
+                # The stretches of the kept pairs: all of them at the start, then only
+                # those next to a pair that changed in the pass before (same values).
                 for k in range(n):
-                    for j in range(N):
-                        kd = dA[k, j] + dB[k, j]
-                        bef[k, j] = 0.0 if k == 0 else (kd if k == n - 1 else dA[k, j])
-                        aft[k, j] = kd if k == 0 else (0.0 if k == n - 1 else dB[k, j])
+                    if npass == 0 or changed_in[k] == npass - 1:
+                        for j in range(N):
+                            kd = dA[k, j] + dB[k, j]
+                            bef[k, j] = 0.0 if k == 0 else (kd if k == n - 1 else dA[k, j])
+                            aft[k, j] = kd if k == 0 else (0.0 if k == n - 1 else dB[k, j])
                 for k in range(n - 1):
-                    for j in range(N):
-                        conn = min_time1(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j])
-                        st[k, j] = aft[k, j] + conn + bef[k + 1, j]
+                    if npass == 0 or changed_in[k] == npass - 1 or changed_in[k + 1] == npass - 1:
+                        for j in range(N):
+                            conn = min_time1(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j])
+                            st[k, j] = aft[k, j] + conn + bef[k + 1, j]
             any_better = False
             for k in rows:
                 if k % 2 != parity:
@@ -318,6 +322,8 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
                 for j in range(N):
                     if not (active[j] and live[k, j]):
                         continue
+                    prev_o = _others_max(st, k - 1, j, N) if constrained and k > 0 else 0.0
+                    next_o = _others_max(st, k, j, N) if constrained and k < n - 1 else 0.0
                     for c in range(Ck):
                         if c < C:
                             x = c * N + j
@@ -338,14 +344,12 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
                             kaft = dur if k == 0 else (0.0 if k == n - 1 else cdB)
                             if k > 0:
                                 kin = min_time1(pe[kp, j], ve[kp, j], cps, cvs, V[j], A[j])
-                                prev_o = _others_max(st, k - 1, j, N)
                                 fp = aft[kp, j] + kbef
                                 tp = next_feasible1(max(prev_o, fp + kin) - fp, pe[kp, j], ve[kp, j], cps, cvs,
                                                     V[j], A[j], kin)
                                 total = max(prev_o, fp + tp)
                             if k < n - 1:
                                 kout = min_time1(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
-                                next_o = _others_max(st, k, j, N)
                                 fn = kaft + bef[kn, j]
                                 tn = next_feasible1(max(next_o, fn + kout) - fn, cpe, cve, ps[kn, j], vs[kn, j],
                                                     V[j], A[j], kout)
