@@ -122,12 +122,13 @@ class ClampedSpline:
         _coeffs_kernel(th, M, self.h, coeffs)
         return th, coeffs
 
-    def solve(self, theta: np.ndarray):
+    def solve(self, theta: np.ndarray, overwrite: bool = False):
         """The knot positions with the free ones filled in and the knot accelerations M,
         both (m, K), for zero velocity and acceleration at both ends (the search's fits):
         :meth:`fit` without the coefficients, which :func:`planner.pairs.pair_coeffs`
-        computes for the pairs it needs (same operations)."""
-        th = np.array(theta, dtype=float, copy=True)
+        computes for the pairs it needs (same operations). With ``overwrite`` the free
+        knots are filled in ``theta`` itself (a C-contiguous float array)."""
+        th = theta if overwrite else np.array(theta, dtype=float, copy=True)
         z = np.zeros(th.shape[1])
         return th, _solve_kernel(th, self.h, self._ends, *self._lu, z, z, z, z)
 

@@ -73,13 +73,10 @@ class Fitter:
         (len(rows), K) only those entries. Pairs that leave the position bounds are
         replaced by stop pairs (in the kernel of build_pairs).
         """
-        th = self.base[:, cols].copy()
-        th[self.left[1:]] += (o_same - o_apart)[1:]
-        th[self.right[:-1]] += (o_same + o_apart)[:-1]
         lo, hi = self.lower[cols], self.upper[cols]
-        th = np.clip(th, lo, hi)
-        th[self.left[0]] = self.base[self.left[0], cols]
-        th, M = self.spline.solve(th)
+        th = _shifted_knots(self.base, np.asarray(cols, np.int64), np.ascontiguousarray(o_same, float),
+                            np.ascontiguousarray(o_apart, float), lo, hi)
+        th, M = self.spline.solve(th, overwrite=True)
         rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
         pc = pair_coeffs(th, M, self.h, rows)
         pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
@@ -251,6 +248,30 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
             base_same[:, j], base_apart[:, j] = o_same[:, j], o_apart[:, j]
             phase_start[j] = total[j]
     return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
+
+
+@njit(cache=True)
+def _shifted_knots(base, cols, o_same, o_apart, lo, hi):
+    """The knots of the fit of :meth:`Fitter.fit`, (m, K): the base knots of the columns'
+    joints, pair k's left outer knot (3k, k >= 1) moved by o_same - o_apart and its right
+    one (3k+2, k <= n-2) by o_same + o_apart, clipped to the bounds (as np.clip), the first
+    knot kept."""
+    n, K = o_same.shape
+    m = base.shape[0]
+    th = np.empty((m, K))
+    for i in range(m):
+        k, r = i // 3, i % 3
+        for j in range(K):
+            x = base[i, cols[j]]
+            if r == 0 and k >= 1:
+                x = x + (o_same[k, j] - o_apart[k, j])
+            elif r == 2 and k <= n - 2:
+                x = x + (o_same[k, j] + o_apart[k, j])
+            if not np.isnan(x):  # numpy's clip: min(max(x, lo), hi), NaN kept
+                x = x if x > lo[j] else lo[j]
+                x = x if x < hi[j] else hi[j]
+            th[i, j] = x if i > 0 else base[0, cols[j]]
+    return th
 
 
 @njit(cache=True, inline="always")
