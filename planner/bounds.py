@@ -41,3 +41,32 @@ def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
         e = turning_values(via[:, j])
         out[j] = float(rest_to_rest_time(np.diff(e), vlim[j], alim[j]).sum())
     return out
+
+
+def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
+    """Per-joint lower bound (N,) under velocity, acceleration and jerk limits (C2 mode).
+
+    The same monotone stretches as :func:`va_lower_bound`, each from rest to rest, but the
+    acceleration at a reversal is free except for its sign: at a maximum of the position it
+    is <= 0, at a minimum >= 0 (the start and the end are at rest with zero acceleration).
+    Each stretch's time-optimal jerk-limited profile (Ruckig) is minimised over those
+    accelerations on a grid of 11 values per end, the extremes (+-A, the joint already
+    decelerating into the reversal and accelerating out of it) included; the stretches do
+    not interact, since one acceleration at a reversal suits both its stretches. Setting the
+    reversal accelerations to zero instead would not give a lower bound.
+    """
+    from .connection_c2 import min_time_c2
+
+    via = np.asarray(via, float)
+    grid = np.linspace(0.0, 1.0, 11)
+    out = np.zeros(via.shape[1])
+    for j in range(via.shape[1]):
+        e = turning_values(via[:, j])
+        V, A, J = float(vlim[j]), float(alim[j]), float(jlim[j])
+        for i in range(len(e) - 1):
+            d = np.sign(e[i + 1] - e[i])
+            starts = [0.0] if i == 0 else grid
+            ends = [0.0] if i == len(e) - 2 else grid
+            out[j] += min(min_time_c2(e[i], 0.0, f0 * d * A, e[i + 1], 0.0, -f1 * d * A, V, A, J)
+                          for f0 in starts for f1 in ends)
+    return out

@@ -1,0 +1,74 @@
+"""Jerk-limited connections for ``continuity: "C2"`` (beyond the report).
+
+The report lets the acceleration jump where pairs meet their connections (section IV). In
+C2 mode a connection goes from the end state (theta, v, a) of pair k to the start state of
+pair k+1 with position, velocity and acceleration continuous and |v| <= V, |a| <= A,
+|jerk| <= J everywhere. That is the 1-DOF state-to-state problem that Ruckig solves
+time-optimally, and with a minimum duration for synchronisation (Ruckig picks the
+shortest feasible duration not below it, stepping over blocked intervals). Its profiles
+are up to seven phases of constant jerk, i.e. cubic pieces.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, Trajectory
+
+from .errors import InfeasibleProblem
+
+MAX_PIECES = 7
+_OK = (Result.Working, Result.Finished)
+
+
+class _Solver:
+    """One Ruckig instance and its buffers, reused for every call (1 DoF)."""
+
+    def __init__(self):
+        self.otg = Ruckig(1)
+        self.inp = InputParameter(1)
+        self.traj = Trajectory(1)
+
+    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Trajectory:
+        inp = self.inp
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [pa], [va], [aa]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [pb], [vb], [ab]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V], [A], [J]
+        inp.minimum_duration = None if T is None else float(T)
+        traj = Trajectory(1)
+        r = self.otg.calculate(inp, traj)
+        if r not in _OK:
+            raise InfeasibleProblem(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
+                                    f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
+                                    f"({r})")
+        return traj
+
+
+_solver = _Solver()
+
+
+def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    """Shortest duration of a jerk-limited connection."""
+    return float(_solver.solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
+
+
+
+
+def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
+    """The connection of duration >= T (exactly T unless T lies in a blocked interval):
+    returns (durations (P,), coeffs (P, 4), duration)."""
+    traj = _solver.solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    prof = traj.profiles[0][0]
+    durs, cfs = [], []
+    for br in (prof.brake, prof.accel):  # pre-profiles (only when a state is outside the limits)
+        if br.duration > 0:
+            for i in range(2):
+                if br.t[i] > 0:
+                    durs.append(br.t[i])
+                    cfs.append([br.p[i], br.v[i], br.a[i] / 2.0, br.j[i] / 6.0])
+    for i in range(7):
+        if prof.t[i] > 0:
+            durs.append(prof.t[i])
+            cfs.append([prof.p[i], prof.v[i], prof.a[i] / 2.0, prof.j[i] / 6.0])
+    if not durs:
+        durs, cfs = [0.0], [[pa, va, aa / 2.0, 0.0]]
+    return np.array(durs), np.array(cfs), float(traj.duration)
