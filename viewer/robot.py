@@ -43,8 +43,10 @@ def load_urdf(robot: str) -> yourdfpy.URDF:
     # .../share/example-robot-data/robots/<pkg>/urdf/<file>: package://example-robot-data/... is under share/.
     share = path.parents[4] if robot in _EXAMPLE_URDF else path.parent
 
-    def filename(name: str) -> str:
-        return str(share / name.removeprefix("package://")) if name.startswith("package://") else str(path.parent / name)
+    def filename(fname: str) -> str:  # yourdfpy calls it with fname=
+        if fname.startswith("package://"):
+            return str(share / fname.removeprefix("package://"))
+        return str(path.parent / fname)
 
     return yourdfpy.URDF.load(str(path), build_scene_graph=True, load_meshes=True, filename_handler=filename)
 
