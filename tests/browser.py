@@ -102,6 +102,17 @@ def wait_for_viser(page, timeout_ms: int = 60_000) -> None:
     """A viser page is ready once its canvas is there and the client says "Connected"."""
     page.wait_for_selector("canvas", timeout=timeout_ms)
     page.get_by_text("Connected").first.wait_for(timeout=timeout_ms)
+    assert page.get_by_text("WebGL unavailable").count() == 0, "the browser has no WebGL"
+
+
+# viser's "Software WebGL rendering detected" notice (expected here) covers part of the view:
+# close it whenever it is there (a DOM click: Playwright's pointer click waits on a page that
+# renders without pause).
+_CLOSE_NOTICE = """() => {
+  for (const n of document.querySelectorAll('.mantine-Notification-root')) {
+    if (n.textContent.includes('Software WebGL')) n.querySelector('button')?.click();
+  }
+}"""
 
 
 def screenshot(page, name: str) -> np.ndarray:
@@ -109,6 +120,7 @@ def screenshot(page, name: str) -> np.ndarray:
     from PIL import Image
 
     ARTIFACTS.mkdir(exist_ok=True)
+    page.evaluate(_CLOSE_NOTICE)
     png = page.screenshot()
     (ARTIFACTS / f"{name}.png").write_bytes(png)
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))

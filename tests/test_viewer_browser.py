@@ -118,6 +118,7 @@ def test_html_export_plays_from_a_file_url(exported, browser):
     try:
         page.goto(out.resolve().as_uri())
         page.wait_for_selector("canvas", timeout=60_000)
+        assert page.get_by_text("WebGL unavailable").count() == 0, "the browser has no WebGL"
         first, _ = wait_for_the_arm(page, "export-1")
         time.sleep(1.5)
         second = crop(screenshot(page, "export-2"))
