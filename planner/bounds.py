@@ -50,12 +50,19 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     acceleration at a reversal is free except for its sign: at a maximum of the position it
     is <= 0, at a minimum >= 0 (the start and the end are at rest with zero acceleration).
     Each stretch's time-optimal jerk-limited profile (Ruckig) is minimised over those
-    accelerations on a grid of 11 values per end, the extremes (+-A, the joint already
+    accelerations on a grid of 11 values per end (those from which the velocity limit cannot
+    be kept under the jerk limit excluded), the extremes (+-A, the joint already
     decelerating into the reversal and accelerating out of it) included; the stretches do
     not interact, since one acceleration at a reversal suits both its stretches. Setting the
     reversal accelerations to zero instead would not give a lower bound.
     """
-    from .connection_c2 import min_time_c2
+    from .connection_c2 import NoConnection, min_time_c2
+
+    def t_opt(*args):
+        try:
+            return min_time_c2(*args)
+        except NoConnection:  # that acceleration at rest cannot be held within |v| <= V
+            return np.inf
 
     via = np.asarray(via, float)
     grid = np.linspace(0.0, 1.0, 11)
@@ -67,6 +74,6 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
             d = np.sign(e[i + 1] - e[i])
             starts = [0.0] if i == 0 else grid
             ends = [0.0] if i == len(e) - 2 else grid
-            out[j] += min(min_time_c2(e[i], 0.0, f0 * d * A, e[i + 1], 0.0, -f1 * d * A, V, A, J)
+            out[j] += min(t_opt(e[i], 0.0, f0 * d * A, e[i + 1], 0.0, -f1 * d * A, V, A, J)
                           for f0 in starts for f1 in ends)
     return out

@@ -13,7 +13,7 @@ import numpy as np
 
 from . import poly
 from .compensation import ConnectionTable, Timing
-from .connection_c2 import MAX_PIECES, min_time_c2, profile_c2
+from .connection_c2 import MAX_PIECES, NoConnection, min_time_c2, profile_c2
 from .pairs import PairSet
 
 P_MAX = MAX_PIECES + 4  # Ruckig's seven phases and, at most, two brake and two accel phases
@@ -43,12 +43,21 @@ def _duration(T, ends, V, A, J) -> float:
     return profile_c2(T, *ends, V, A, J)[2]
 
 
+def _tagged(f, k, j, *args):
+    """f(*args), with the (connection, joint) recorded on a NoConnection."""
+    try:
+        return f(*args)
+    except NoConnection as exc:
+        exc.where = (k, j)
+        raise
+
+
 def synchronise_c2(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
     n, N = pairs.dA.shape
     V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
     ends = _Ends(pairs)
     before, after = pairs.before_via(), pairs.after_via()
-    cmin = np.array([[min_time_c2(*ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
+    cmin = np.array([[_tagged(min_time_c2, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
                      for k in range(n - 1)]).reshape(n - 1, N)
     own = pairs.duration.sum(0) + cmin.sum(0)
     if mode == "constrained":

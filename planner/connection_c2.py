@@ -11,13 +11,23 @@ are up to seven phases of constant jerk, i.e. cubic pieces.
 
 from __future__ import annotations
 
+import atexit
+
 import numpy as np
-from ruckig import InputParameter, Result, Ruckig, Trajectory
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from .errors import InfeasibleProblem
 
 MAX_PIECES = 7
+
+
+class NoConnection(InfeasibleProblem):
+    """No jerk-limited connection exists between two states (one of them cannot be brought
+    within the velocity limit under the jerk limit); ``where`` = (connection, joint)."""
+
+    where: tuple[int, int] | None = None
 _OK = (Result.Working, Result.Finished)
+_IN = 1.0 - 1e-12
 
 
 class _Solver:
@@ -29,21 +39,42 @@ class _Solver:
         self.traj = Trajectory(1)
 
     def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Trajectory:
+        # Ruckig rejects a state on its limit by a rounding error; pull such states inside
+        # by 1e-12 relative (far below the verifier's continuity tolerance).
+        va, vb = (min(max(x, -V * _IN), V * _IN) for x in (va, vb))
+        aa, ab = (min(max(x, -A * _IN), A * _IN) for x in (aa, ab))
         inp = self.inp
         inp.current_position, inp.current_velocity, inp.current_acceleration = [pa], [va], [aa]
         inp.target_position, inp.target_velocity, inp.target_acceleration = [pb], [vb], [ab]
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V], [A], [J]
         inp.minimum_duration = None if T is None else float(T)
         traj = Trajectory(1)
-        r = self.otg.calculate(inp, traj)
+        try:
+            r = self.otg.calculate(inp, traj)
+        except RuckigError as exc:
+            raise NoConnection(f"no jerk-limited connection: {exc}".strip()) from None
+        prof = traj.profiles[0][0]
+        if r in _OK and (prof.brake.duration > 0 or prof.accel.duration > 0):
+            # Ruckig had to brake first: the start (or target) state drives the velocity
+            # past its limit under the jerk limit, so no connection within the limits exists
+            raise NoConnection(f"no jerk-limited connection from (v={va:.6g}, a={aa:.6g}) to (v={vb:.6g}, "
+                               f"a={ab:.6g}) within V={V:.6g} under J={J:.6g}")
         if r not in _OK:
-            raise InfeasibleProblem(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
+            raise NoConnection(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
                                     f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
                                     f"({r})")
         return traj
 
 
 _solver = _Solver()
+
+
+@atexit.register
+def _release():
+    """Drop the Ruckig objects before the interpreter tears the extension down (nanobind
+    reports objects still alive at exit as leaks)."""
+    global _solver
+    _solver = None
 
 
 def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
@@ -71,4 +102,16 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
             cfs.append([prof.p[i], prof.v[i], prof.a[i] / 2.0, prof.j[i] / 6.0])
     if not durs:
         durs, cfs = [0.0], [[pa, va, aa / 2.0, 0.0]]
-    return np.array(durs), np.array(cfs), float(traj.duration)
+    durs, cfs = np.array(durs), np.array(cfs)
+    # Ruckig's phase states are exact to about 1e-8 in position over long profiles; a linear
+    # correction in time puts the end exactly on the target (it adds delta/T to the velocity,
+    # a few 1e-10, and leaves acceleration and jerk unchanged).
+    total = float(durs.sum())
+    if total > 0:
+        d = durs[-1]
+        c = cfs[-1]
+        delta = pb - (c[0] + d * (c[1] + d * (c[2] + d * c[3])))
+        starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+        cfs[:, 0] += delta * starts / total
+        cfs[:, 1] += delta / total
+    return durs, cfs, float(traj.duration)

@@ -16,8 +16,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bounds import va_lower_bound
+from .bounds import va_lower_bound, vaj_lower_bound
 from .compensation import ConnectionTable, Timing, build_connections, out_of_bounds, synchronise
+from .compensation_c2 import build_connections_c2, synchronise_c2
+from .connection_c2 import NoConnection
 from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InvalidProblem
 from .layout import ClampedSpline, knot_positions, knot_times
@@ -25,6 +27,7 @@ from .pairs import PairSet
 from .problem import Problem
 from .scaling import scale_factor
 from .search import Fitter, SearchStats, run_search
+from .search_c2 import select_pairs_c2
 from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
 from .verify import Verification, verify
 
@@ -119,18 +122,31 @@ def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> 
     return Trajectory(bs, cs, ks, np.asarray(timing.via_times, float), list(names))
 
 
-def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None):
+def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None, continuity: str = "C1"):
     """Compensation (III.4) and the connection profiles; a connection that would leave
     the position bounds turns the pairs at both its ends into stop pairs (whose
     rest-to-rest connections stay between the via-points), and the joints are
-    re-synchronised. ``conn_scale`` (n-1,) lowers the connections' limits (III.7.2)."""
-    V, A = fitter.vlim, fitter.alim
+    re-synchronised. ``conn_scale`` (n-1,) lowers the connections' limits (III.7.2):
+    velocity / K, acceleration / K^2, jerk / K^3. In C2 mode the connections are
+    jerk-limited and match the pairs' accelerations (planner.connection_c2)."""
+    V, A, J = fitter.vlim, fitter.alim, fitter.jlim
     if conn_scale is not None:
         f = np.asarray(conn_scale, float)[:, None]
-        V, A = V[None, :] / f, A[None, :] / f ** 2
+        V, A, J = V[None, :] / f, A[None, :] / f ** 2, J[None, :] / f ** 3
     for _ in range(fitter.n * fitter.N + 1):
-        timing = synchronise(pairs, V, A, mode)
-        conns = build_connections(pairs, timing, V, A)
+        if continuity == "C2":
+            try:
+                timing = synchronise_c2(pairs, V, A, J, mode)
+            except NoConnection as exc:  # the pairs at both ends stop instead
+                k, j = exc.where
+                mask = np.zeros(pairs.dA.shape, bool)
+                mask[k, j] = mask[k + 1, j] = True
+                pairs = pairs.select(mask, fitter.stops)
+                continue
+            conns = build_connections_c2(pairs, timing, V, A, J)
+        else:
+            timing = synchronise(pairs, V, A, mode)
+            conns = build_connections(pairs, timing, V, A)
         bad = out_of_bounds(conns, fitter.lower, fitter.upper)
         if not bad:
             break
@@ -182,7 +198,10 @@ def plan(problem: Problem) -> Plan:
     best = None
     for search_mode in modes:
         pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
-        pairs, timing, conns = _compensate(fitter, pairs, problem.mode)
+        if problem.continuity == "C2":
+            first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
+            pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode)
+        pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
         if best is None or timing.total_time < best[2].total_time:
             best = (pairs, stats, timing, conns)
     pairs, stats, timing, conns = best
@@ -192,7 +211,7 @@ def plan(problem: Problem) -> Plan:
         check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
 
         def rebuild(p, conn_scale):
-            p, tm, cs = _compensate(fitter, p, problem.mode, conn_scale)
+            p, tm, cs = _compensate(fitter, p, problem.mode, conn_scale, problem.continuity)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
         (pairs, timing, conns, traj), dyn_report = torque_scaling(dyn, lim.torque, problem.torque_rate, pairs,
@@ -202,6 +221,8 @@ def plan(problem: Problem) -> Plan:
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
     check = verify(traj, problem)
     lb_joint = va_lower_bound(problem.via_points, V, A)
+    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
+        lb_joint = vaj_lower_bound(problem.via_points, V, A, J)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
     return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report)

@@ -14,7 +14,7 @@ import numpy as np
 from .errors import InvalidProblem
 
 MODES = ("constrained", "unconstrained")
-CONTINUITIES = ("C1",)
+CONTINUITIES = ("C1", "C2")
 
 
 def _vector(value, name: str, N: int, positive: bool = False, allow_inf: bool = False) -> np.ndarray:

@@ -131,13 +131,6 @@ class PlanRequest(BaseModel):
                 raise ValueError(f"position: joint {bad[0]}: lower bound must be below the upper bound")
         return v
 
-    @field_validator("continuity")
-    @classmethod
-    def _continuity_built(cls, v):
-        if v != "C1":
-            raise ValueError("only 'C1' (the report's construction) is available in this version")
-        return v
-
     @field_validator("refine")
     @classmethod
     def _refine_built(cls, v):

@@ -160,7 +160,7 @@ def assemble_kernel(dA, cA, dB, cB, p_last, cdur, ccoef, ccount, cquad, via_time
     the dwell, and the total time. Returns breaks (N, P+1), coefficients (N, P, 4), kind
     codes (N, P) (indices into KIND_NAMES) and the piece count per joint."""
     n, N = dA.shape
-    P = 2 * n + 3 * (n - 1) + 1
+    P = 2 * n + cdur.shape[2] * (n - 1) + 1
     breaks = np.zeros((N, P + 1))
     coeffs = np.zeros((N, P, 4))
     kinds = np.zeros((N, P), np.int8)

@@ -133,6 +133,8 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
             if dv.max() > CONT_TOL * (1 + lim.velocity[j]) + lim.acceleration[j] * dt:
                 viol.append(f"{who}: velocity jumps by {dv.max():.3g} at t = {b[1 + int(np.argmax(dv))]:.6g}")
             acc_jump.append(float(da.max()))
+            if problem.continuity == "C2" and da.max() > CONT_TOL * (1 + lim.acceleration[j]) + lim.jerk[j] * dt:
+                viol.append(f"{who}: C2: acceleration jumps by {da.max():.3g} at t = {b[1 + int(np.argmax(da))]:.6g}")
         else:
             acc_jump.append(0.0)
         # rest at both ends
