@@ -5,8 +5,8 @@ connections. With jerk-limited connections the best pairs differ: a pair that en
 leaves at full acceleration costs a jerk ramp on both sides. So in C2 mode the pairs are
 chosen again, pair by pair and joint by joint, among a few candidates (the pair the search
 kept, the pair of the first fit, the stop pair, and the kept pair slowed by 1.5, 2 and 3),
-by the synchronised time of the two stretches the pair belongs to with Ruckig's shortest
-connections (the same measure as the constrained search, eqs. 42-45 replaced as in
+by the synchronised time of the two stretches the pair belongs to with Ruckig's
+connections, the joint's own at its next feasible duration (the same measure as the constrained search, eqs. 42-45 replaced as in
 docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
 sweep gains.
 """
@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import poly
-from .connection_c2 import NoConnection, min_time_c2
+from .connection_c2 import NoConnection, min_time_c2, profile_c2
 from .pairs import PairSet
 
 SLOWDOWNS = (1.5, 2.0, 3.0)
@@ -61,6 +61,18 @@ def select_pairs_c2(start: PairSet, candidates: list[PairSet], vlim, alim, jlim,
     def stretch(k: int, j: int, a: _Pair, b: _Pair) -> float:
         return a.after + conn(a, b, j) + b.before
 
+    def synced(k: int, j: int, a: _Pair, b: _Pair, others: float) -> float:
+        """Stretch k's duration for all joints if joint j's pairs are a and b: at least the
+        others' and joint j's shortest, and past any blocked interval of j's connection."""
+        fixed = a.after + b.before
+        t = conn(a, b, j)
+        if not np.isfinite(t):
+            return np.inf
+        want = max(others, fixed + t) - fixed
+        if want > t * (1 + 1e-12):
+            want = profile_c2(want, a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])[2]
+        return max(others, fixed + want)
+
     st = np.array([[stretch(k, j, cur[k][j], cur[k + 1][j]) for j in range(N)] for k in range(n - 1)])
     for _ in range(MAX_SWEEPS):
         gained = False
@@ -73,9 +85,9 @@ def select_pairs_c2(start: PairSet, candidates: list[PairSet], vlim, alim, jlim,
                         return (sp or 0.0) + (sn or 0.0), sp, sn
                     total = 0.0
                     if sp is not None:
-                        total += max(sp, np.delete(st[k - 1], j).max() if N > 1 else 0.0)
+                        total += synced(k - 1, j, cur[k - 1][j], c, np.delete(st[k - 1], j).max() if N > 1 else 0.0)
                     if sn is not None:
-                        total += max(sn, np.delete(st[k], j).max() if N > 1 else 0.0)
+                        total += synced(k, j, c, cur[k + 1][j], np.delete(st[k], j).max() if N > 1 else 0.0)
                     return total, sp, sn
 
                 base, _, _ = cost(cur[k][j])
