@@ -122,3 +122,26 @@ def test_the_result_links_to_the_viewer_showing_that_plan(page, service):
     assert resp.status_code == 303
     assert resp.headers["location"] == f"http://127.0.0.1:{health['viewer_port']}/"
     assert httpx.get(base + f"/plans/{plan_id}", trust_env=False, timeout=10).status_code == 200
+
+
+def test_switching_units_converts_the_form_and_plans_the_same_trajectory(page):
+    plan_and_wait(page)
+    in_degrees = page.text_content("#total-time")
+    page.select_option("#units", "rad")
+    assert float(page.input_value('[data-loc="via_points.0.0"]')) == pytest.approx(0.174533, abs=1e-6)
+    assert float(page.input_value('[data-loc="limits.velocity.0"]')) == pytest.approx(1.74533, abs=1e-5)
+    assert page.text_content("#limits-table td.unit") == "rad/s"
+    plan_and_wait(page)
+    assert page.text_content("#total-time") == in_degrees
+    assert "(rad/s)" in page.text_content('#plots figure[data-profile="velocity"] figcaption')
+
+
+def test_another_robot_gets_its_joints_and_a_case_inside_its_bounds(page):
+    page.select_option("#robot", "ur5")
+    headers = page.locator("#via-table tr").first.locator("th").all_text_contents()
+    assert headers[1:7] == ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+                            "wrist_2_joint", "wrist_3_joint"]
+    plan_and_wait(page)
+    assert page.locator(".field-error").count() == 0, page.locator(".field-error").all_text_contents()
+    assert re.fullmatch(r"\d+\.\d{3} s", page.text_content("#total-time"))
+    assert page.text_content("#table3 tr:nth-child(2) td.name") == "shoulder_pan_joint"

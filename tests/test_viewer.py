@@ -270,3 +270,11 @@ def test_the_planner_library_imports_no_viewer():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[]"
+
+
+def test_the_animation_never_runs_faster_than_30_frames_a_second():
+    viewer = PlanViewer(port=0, fps=120)
+    try:
+        assert viewer.fps == 30.0
+    finally:
+        viewer.close()

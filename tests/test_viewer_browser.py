@@ -68,6 +68,24 @@ def test_viewer_arm_moves_along_the_plan(viewer_page):
     assert shows_the_arm(link_colour_pixels(second)), link_colour_pixels(second)
 
 
+def test_scrubbing_the_time_slider_pauses_the_arm_there_and_play_resumes(viewer_page):
+    total = 13.99  # the report's case, as the slider's end shows it
+    track = viewer_page.locator(".mantine-Slider-root").nth(1).bounding_box()  # speed, then time
+    viewer_page.mouse.click(track["x"] + 0.25 * track["width"], track["y"] + track["height"] / 2)
+    viewer_page.get_by_text("Play", exact=True).first.wait_for(timeout=10_000)
+    time.sleep(0.5)
+    first = crop(screenshot(viewer_page, "viewer-scrubbed-1"))
+    time.sleep(1.0)
+    second = crop(screenshot(viewer_page, "viewer-scrubbed-2"))
+    assert changed_fraction(first, second) < 0.0005  # paused: the view stands still
+    shown = float(viewer_page.locator("input:visible").nth(4).input_value())  # the time slider's field
+    assert shown == pytest.approx(0.25 * total, abs=1.0)
+    viewer_page.get_by_text("Play", exact=True).first.evaluate("e => e.closest('button').click()")
+    viewer_page.get_by_text("Pause", exact=True).first.wait_for(timeout=10_000)
+    time.sleep(1.5)
+    assert changed_fraction(second, crop(screenshot(viewer_page, "viewer-resumed"))) >= MIN_MOTION
+
+
 def test_viewer_shows_the_profiles_and_the_summary(viewer_page):
     units = {"position": "deg", "velocity": "deg/s", "acceleration": "deg/s²", "jerk": "deg/s³", "torque": "N m"}
     for name, unit in units.items():  # the uPlot panels' titles

@@ -73,6 +73,7 @@ class PlanViewer:
         self._playing = True
         self._want_plan: str | None = None  # picked in the dropdown
         self._redraw = False  # plots and slider need an update now (scrub, joint change)
+        self._plotted: tuple | None = None  # (plan id, joint) the plots' axes are set for
         self._stop = threading.Event()
 
         self._add_controls()
@@ -186,6 +187,14 @@ class PlanViewer:
             with self._lock:
                 self._redraw = True
 
+    def _show_time(self, t: float, force: bool = False) -> None:
+        value = round(t, 2)
+        if force and self.gui_time.value == value:
+            # The setter sends nothing for an unchanged value, but after a scrub the client may
+            # still show a time sent just before the user's: send the value again.
+            self.gui_time.value = value + 1e-6
+        self.gui_time.value = value
+
     def _label_play(self) -> None:
         playing = self._playing
         self.gui_play.label = "Pause" if playing else "Play"
@@ -208,6 +217,7 @@ class PlanViewer:
         with self._lock:
             self._plan = plan
             self._t = 0.0
+            self._playing = True  # a new plan plays from its start
             self._redraw = True
             if self.gui_plan.value != plan.label:
                 self.gui_plan.value = plan.label
@@ -215,6 +225,7 @@ class PlanViewer:
         if tuple(self.gui_joint.options) != tuple(plan.joint_names):
             self.gui_joint.options = tuple(plan.joint_names)
         self.gui_info.content = plan.summary_markdown()
+        self._label_play()
 
     def _take(self) -> None:
         """Handle what arrived in the inbox."""
@@ -253,18 +264,21 @@ class PlanViewer:
     def _draw_plots(self, plan: ViewerPlan, t: float) -> None:
         joint = self.gui_joint.value
         j = plan.joint_names.index(joint) if joint in plan.joint_names else 0
+        fresh = self._plotted != (plan.plan_id, j)  # axes and titles change only with the plan or joint
+        self._plotted = (plan.plan_id, j)
         for name, handle in self.gui_plots.items():
             y = plan.profiles.get(name)
             if y is None:
                 continue
             data = with_cursor(plan.t, y[:, j], plan.limits.band(name, j), t)
-            lo, hi = np.nanmin(data[4]), np.nanmax(data[4])
-            pad = 0.05 * (hi - lo) if hi > lo else 1.0
-            # An explicit y range: uPlot's auto range does not skip the cursor's NaN.
-            handle.scales = {"x": viser.uplot.Scale(time=False, range=(0.0, float(plan.total_time))),
-                             "y": viser.uplot.Scale(auto=False, range=(float(lo - pad), float(hi + pad)))}
+            if fresh:
+                lo, hi = np.nanmin(data[4]), np.nanmax(data[4])
+                pad = 0.05 * (hi - lo) if hi > lo else 1.0
+                # Explicit ranges: uPlot's auto range does not skip the cursor's NaN.
+                handle.scales = {"x": viser.uplot.Scale(time=False, range=(0.0, float(plan.total_time))),
+                                 "y": viser.uplot.Scale(auto=False, range=(float(lo - pad), float(hi + pad)))}
+                handle.title = f"{name} ({_UNITS[name].format(u=plan.units)}) · {plan.joint_names[j]}"
             handle.data = data
-            handle.title = f"{name} ({_UNITS[name].format(u=plan.units)}) · {plan.joint_names[j]}"
 
     def _run(self) -> None:
         period = 1.0 / self.fps
@@ -291,7 +305,7 @@ class PlanViewer:
                 if plan is not None and self.server.get_clients():
                     self._robots[plan.robot].set_q(plan.joint_names, plan.q(t))
                     if redraw or started - last_slider >= 1.0 / _SLIDER_HZ:
-                        self.gui_time.value = round(t, 2)
+                        self._show_time(t, force=redraw)
                         last_slider = started
                     if redraw or started - last_plot >= 1.0 / _PLOT_HZ:
                         self._draw_plots(plan, t)
