@@ -51,6 +51,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         example = None
         if app.state.viewer is not None and settings.viewer_example:
             example = asyncio.create_task(plan_the_example(app))
+        else:  # load the planner's compiled kernels now, not during the first request
+            example = asyncio.create_task(asyncio.to_thread(_warm_up))
         try:
             yield
         finally:
@@ -75,6 +77,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(ErrorGuard)
     app.openapi = lambda: _openapi_with_the_example(app)
     return app
+
+
+def _warm_up() -> None:
+    """Plan a tiny problem once: the first plan of a process loads the compiled kernels."""
+    from planner import Limits, Problem, plan
+
+    try:
+        plan(Problem([[0.0], [1.0], [0.5]], Limits([1.0], [1.0], [1.0], [-2.0], [2.0])))
+    except Exception:  # never stop the server for this
+        log.exception("warm-up plan failed")
 
 
 def _openapi_with_the_example(app: FastAPI) -> dict:
