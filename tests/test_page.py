@@ -145,3 +145,11 @@ def test_another_robot_gets_its_joints_and_a_case_inside_its_bounds(page):
     assert page.locator(".field-error").count() == 0, page.locator(".field-error").all_text_contents()
     assert re.fullmatch(r"\d+\.\d{3} s", page.text_content("#total-time"))
     assert page.text_content("#table3 tr:nth-child(2) td.name") == "shoulder_pan_joint"
+
+
+def test_the_continuity_choice_is_sent(page, service):
+    base, _ = service
+    page.select_option("#continuity", "C2")
+    plan_and_wait(page)
+    same = httpx.post(base + "/plan", json=dict(PUMA_EXAMPLE, continuity="C2"), timeout=120, trust_env=False).json()
+    assert page.text_content("#total-time") == f"{same['total_time']:.3f} s"

@@ -121,6 +121,7 @@ function fillForm(req) {
   state.units = req.units ?? "rad";
   $("#units").value = state.units;
   $("#mode").value = req.mode ?? "constrained";
+  $("#continuity").value = req.continuity ?? "C1";
   $("#search-enabled").checked = req.search?.enabled ?? true;
   $("#theta-div").value = fmt(req.search?.theta_div ?? (state.units === "deg" ? 10 : Math.PI / 18));
   $("#tol").value = fmt(req.search?.tol ?? 0.01);
@@ -193,7 +194,7 @@ function readForm() {
   }
   return {
     robot: $("#robot").value, units: $("#units").value, via_points: via, intervals: null, limits,
-    mode: $("#mode").value, continuity: "C1",
+    mode: $("#mode").value, continuity: $("#continuity").value,
     search: { enabled: $("#search-enabled").checked, theta_div: num($("#theta-div")), tol: num($("#tol")) },
     dynamics: $("#dynamics").checked, sample_rate: num($("#sample-rate")),
   };
