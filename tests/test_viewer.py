@@ -278,3 +278,13 @@ def test_the_animation_never_runs_faster_than_30_frames_a_second():
         assert viewer.fps == 30.0
     finally:
         viewer.close()
+
+
+def test_summary_names_the_continuity_of_the_plan():
+    from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
+    from viewer.plan_data import load_plan
+
+    body = dict(PUMA_EXAMPLE, continuity="C2", dynamics=False, sample_rate=20)
+    req = PlanRequest.model_validate(body)
+    vp = load_plan(plan_request(req).model_dump(), req)
+    assert vp.continuity == "C2" and " C2 " in vp.summary_markdown()

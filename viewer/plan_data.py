@@ -82,6 +82,7 @@ class ViewerPlan:
     flange_path: np.ndarray  # (PATH_POINTS, 3)
     report: dict = field(repr=False)
     torque_note: str = ""
+    continuity: str = "C1"
 
     @property
     def unit_factor(self) -> float:
@@ -103,7 +104,8 @@ class ViewerPlan:
         names = {"velocity": "v", "acceleration": "a", "jerk": "j", "torque": "τ"}
         ratios = ", ".join(f"{names.get(k, k)} {v:.3f}" for k, v in worst.items())
         lines = [
-            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {len(self.via_q)} via-points",
+            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {self.continuity} · "
+            f"{len(self.via_q)} via-points",
             "",
             "| | |",
             "|---|---|",
@@ -232,4 +234,5 @@ def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id
         plan_id=plan_id or response.get("id") or "plan", robot=robot, units=units, mode=response["mode"],
         total_time=T, joint_names=list(response["joint_names"]), pieces=pieces, via_times=via_times, via_q=via_q,
         t=t, profiles=profiles, limits=limits, flange_via=flange_positions(robot, via_q),
-        flange_path=flange_positions(robot, path_q), report=response["report"], torque_note=torque_note)
+        flange_path=flange_positions(robot, path_q), report=response["report"], torque_note=torque_note,
+        continuity=response.get("continuity", "C1"))
