@@ -13,11 +13,8 @@ import asyncio
 import copy
 import json
 import math
-import os
-import socket
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from contextlib import asynccontextmanager, contextmanager
@@ -30,6 +27,7 @@ import pytest
 from planner.robots import get_robot
 from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
 from server import Settings, create_app
+from tests.browser import running_service
 from server.services import planning
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -484,44 +482,11 @@ def test_the_planner_library_imports_no_web_stack():
 # ---- over a real uvicorn --------------------------------------------------------------
 
 
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @contextmanager
 def running_server(**env):
-    """``python -m planner serve`` on a free loopback port; yields its base URL."""
-    port = free_port()
-    environ = {k: v for k, v in os.environ.items() if not k.startswith("OCQS_")}
-    environ.update({f"OCQS_{k.upper()}": str(v) for k, v in env.items()})
-    with tempfile.TemporaryFile("w+") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--port", str(port)], cwd=ROOT,
-                                env=environ, stdout=log, stderr=subprocess.STDOUT)
-        base = f"http://127.0.0.1:{port}"
-        try:
-            deadline = time.monotonic() + 60
-            while True:
-                if proc.poll() is not None:
-                    log.seek(0)
-                    raise RuntimeError(f"the server exited with {proc.returncode}:\n{log.read()}")
-                try:
-                    if httpx.get(base + "/health", timeout=1, trust_env=False).status_code == 200:
-                        break
-                except httpx.TransportError:
-                    pass
-                if time.monotonic() > deadline:
-                    raise RuntimeError("the server did not answer /health within 60 s")
-                time.sleep(0.1)
-            yield base
-        finally:
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(10)
+    """``python -m planner serve`` on a free loopback port, viewer off; yields its base URL."""
+    with running_service(viewer=False, example=False, **env) as (base, _health):
+        yield base
 
 
 @pytest.fixture(scope="module")
