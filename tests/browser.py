@@ -15,7 +15,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from contextlib import contextmanager
+from contextlib import asynccontextmanager, contextmanager
 from pathlib import Path
 
 import httpx
@@ -169,3 +169,16 @@ def wait_for_the_arm(page, name: str, timeout: float = 45.0) -> tuple[np.ndarray
 def changed_fraction(a: np.ndarray, b: np.ndarray, threshold: int = 40) -> float:
     """Share of pixels whose colour changed by more than ``threshold`` in some channel."""
     return float((np.abs(a.astype(int) - b.astype(int)).max(axis=2) > threshold).mean())
+
+
+@asynccontextmanager
+async def app_with_client(**settings):
+    """The app of ``create_app(Settings(**settings))`` with its lifespan running, and an httpx
+    client on it in-process; yields (app, client)."""
+    from server import Settings, create_app
+
+    app = create_app(Settings(**settings))
+    async with app.router.lifespan_context(app):
+        transport = httpx.ASGITransport(app=app)
+        async with httpx.AsyncClient(transport=transport, base_url="http://testserver", timeout=120) as client:
+            yield app, client

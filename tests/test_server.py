@@ -26,8 +26,8 @@ import pytest
 
 from planner.robots import get_robot
 from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
-from server import Settings, create_app
-from tests.browser import running_service
+from server import Settings
+from tests.browser import app_with_client, running_service
 from server.services import planning
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -122,11 +122,8 @@ def anyio_backend():
 
 @asynccontextmanager
 async def app_client(**settings):
-    app = create_app(Settings(**settings))
-    async with app.router.lifespan_context(app):
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://testserver", timeout=60) as client:
-            yield client
+    async with app_with_client(**settings) as (_app, client):
+        yield client
 
 
 @pytest.fixture

@@ -10,7 +10,6 @@ import socket
 import subprocess
 import sys
 import time
-from contextlib import asynccontextmanager
 from pathlib import Path
 
 import httpx
@@ -19,7 +18,7 @@ import pytest
 
 from planner.robots import PUMA600
 from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
-from server import Settings, create_app
+from tests.browser import app_with_client
 from viewer import PlanViewer, load_plan
 from viewer.app import with_cursor
 from viewer.plan_data import robot_for_joints
@@ -175,13 +174,7 @@ def anyio_backend():
     return "asyncio"
 
 
-@asynccontextmanager
-async def app_client(**settings):
-    app = create_app(Settings(**settings))
-    async with app.router.lifespan_context(app):
-        transport = httpx.ASGITransport(app=app)
-        async with httpx.AsyncClient(transport=transport, base_url="http://testserver", timeout=120) as client:
-            yield app, client
+app_client = app_with_client
 
 
 @pytest.mark.anyio
