@@ -70,7 +70,7 @@ def synchronise_c2(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
                 moved = False
                 for j in range(N):
                     want = s - fixed[j]
-                    got = _duration(want, ends(k, j), V[k, j], A[k, j], J[k, j])
+                    got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
                     if got > want * (1 + 1e-12) + 1e-12:
                         s = fixed[j] + got
                         moved = True
@@ -91,7 +91,7 @@ def synchronise_c2(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
         left = extra
         for k in np.argsort(-w):
             want = cmin[k, j] + min(left, w[k] * extra)
-            got = _duration(want, ends(k, j), V[k, j], A[k, j], J[k, j])
+            got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
             if got - cmin[k, j] <= left * (1 + 1e-12):
                 conn[k, j] = got
                 left -= got - cmin[k, j]
@@ -110,7 +110,7 @@ def build_connections_c2(pairs: PairSet, timing: Timing, vlim, alim, jlim) -> Co
     count = np.zeros((n - 1, N), np.int64)
     for k in range(n - 1):
         for j in range(N):
-            d, c, _ = profile_c2(timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j])
+            d, c, _ = _tagged(profile_c2, k, j, timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j])
             m = len(d)
             durs[k, j, :m], coeffs[k, j, :m], count[k, j] = d, c, m
     return ConnectionTable(durs, coeffs, count, np.zeros((n - 1, N), bool))

@@ -21,13 +21,13 @@ from .compensation import ConnectionTable, Timing, build_connections, out_of_bou
 from .compensation_c2 import build_connections_c2, synchronise_c2
 from .connection_c2 import NoConnection
 from .dynamic_scaling import DynamicsReport, torque_scaling
-from .errors import InvalidProblem
+from .errors import InfeasibleProblem, InvalidProblem
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
 from .problem import Problem
 from .scaling import scale_factor
 from .search import Fitter, SearchStats, run_search
-from .search_c2 import select_pairs_c2
+from .search_c2 import FLYING, flying_pairs, select_pairs_c2
 from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
 from .verify import Verification, verify
 
@@ -133,17 +133,21 @@ def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None, cont
     if conn_scale is not None:
         f = np.asarray(conn_scale, float)[:, None]
         V, A, J = V[None, :] / f, A[None, :] / f ** 2, J[None, :] / f ** 3
+    timing = conns = None
     for _ in range(fitter.n * fitter.N + 1):
         if continuity == "C2":
             try:
                 timing = synchronise_c2(pairs, V, A, J, mode)
+                conns = build_connections_c2(pairs, timing, V, A, J)
             except NoConnection as exc:  # the pairs at both ends stop instead
                 k, j = exc.where
+                if pairs.stop[k, j] and pairs.stop[k + 1, j]:
+                    raise InfeasibleProblem(f"{exc} (between via-points {k} and {k + 1})") from None
                 mask = np.zeros(pairs.dA.shape, bool)
                 mask[k, j] = mask[k + 1, j] = True
                 pairs = pairs.select(mask, fitter.stops)
+                timing = None
                 continue
-            conns = build_connections_c2(pairs, timing, V, A, J)
         else:
             timing = synchronise(pairs, V, A, mode)
             conns = build_connections(pairs, timing, V, A)
@@ -154,6 +158,8 @@ def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None, cont
         for k, j in bad:
             mask[k, j] = mask[k + 1, j] = True
         pairs = pairs.select(mask, fitter.stops)
+    if timing is None:
+        raise InfeasibleProblem("no synchronised jerk-limited connections were found")
     return pairs, timing, conns
 
 
@@ -200,7 +206,8 @@ def plan(problem: Problem) -> Plan:
         pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
         if problem.continuity == "C2":
             first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
-            pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode)
+            flying = [flying_pairs(via, V, f) for f in FLYING]
+            pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode, extra=flying)
         pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
         if best is None or timing.total_time < best[2].total_time:
             best = (pairs, stats, timing, conns)

@@ -4,7 +4,8 @@ The search of section III.6 judges pairs by the time of their acceleration-limit
 connections. With jerk-limited connections the best pairs differ: a pair that enters and
 leaves at full acceleration costs a jerk ramp on both sides. So in C2 mode the pairs are
 chosen again, pair by pair and joint by joint, among a few candidates (the pair the search
-kept, the pair of the first fit, the stop pair, and the kept pair slowed by 1.5, 2 and 3),
+kept, the pair of the first fit, the stop pair, both slowed by 1.5, 2 and 3, and "flying"
+pairs that pass their via-point at a third or two thirds of V with zero acceleration),
 by the synchronised time of the two stretches the pair belongs to with Ruckig's
 connections, the joint's own at its next feasible duration (the same measure as the constrained search, eqs. 42-45 replaced as in
 docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
@@ -20,6 +21,7 @@ from .connection_c2 import NoConnection, min_time_c2, profile_c2
 from .pairs import PairSet
 
 SLOWDOWNS = (1.5, 2.0, 3.0)
+FLYING = (1.0 / 3.0, 2.0 / 3.0)  # fractions of V (chosen on random problems, not the report's case)
 MAX_SWEEPS = 10
 
 
@@ -27,6 +29,24 @@ def _slowed(pairs: PairSet, K: float) -> PairSet:
     return PairSet(poly.time_scale(pairs.cA, K), pairs.dA * K, poly.time_scale(pairs.cB, K), pairs.dB * K,
                    pairs.p_start, pairs.v_start / K, pairs.p_end, pairs.v_end / K, pairs.pmin, pairs.pmax,
                    pairs.vanished, pairs.stop)
+
+
+def flying_pairs(via: np.ndarray, vlim, fraction: float) -> PairSet:
+    """Pairs whose both intervals vanished, passing their via-point at fraction * V in the
+    direction of motion with zero acceleration (at rest at reversals and at both ends): the
+    state a jerk-limited connection joins most easily."""
+    via = np.asarray(via, float)
+    n, N = via.shape
+    s = np.zeros((n, N))
+    if n > 2:
+        before, after = np.sign(via[1:-1] - via[:-2]), np.sign(via[2:] - via[1:-1])
+        s[1:-1] = np.where(before == after, after, 0.0)
+    v = fraction * np.asarray(vlim, float)[None, :] * s
+    c = np.zeros((n, N, 4))
+    c[..., 0], c[..., 1] = via, v
+    z = np.zeros((n, N))
+    return PairSet(c, z, c.copy(), z.copy(), via.copy(), v, via.copy(), v.copy(), via.copy(), via.copy(),
+                   np.full((n, N), 2), np.zeros((n, N), bool))
 
 
 class _Pair:
@@ -44,11 +64,12 @@ class _Pair:
         self.src, self.idx = src, (k, j)
 
 
-def select_pairs_c2(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str) -> PairSet:
-    """Choose every (pair, joint) among ``candidates`` (list of PairSets, (n, N) each);
-    ``start`` is one of them or any other PairSet to begin with."""
+def select_pairs_c2(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
+                    extra: list[PairSet] = ()) -> PairSet:
+    """Choose every (pair, joint) among ``candidates`` and their slowed copies and ``extra``
+    (PairSets, (n, N) each), beginning with ``start``."""
     n, N = start.dA.shape
-    sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in SLOWDOWNS]
+    sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in SLOWDOWNS] + list(extra)
     opts = [[[_Pair(s, k, j, n, i) for i, s in enumerate(sets)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
 
@@ -70,7 +91,10 @@ def select_pairs_c2(start: PairSet, candidates: list[PairSet], vlim, alim, jlim,
             return np.inf
         want = max(others, fixed + t) - fixed
         if want > t * (1 + 1e-12):
-            want = profile_c2(want, a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])[2]
+            try:
+                want = profile_c2(want, a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])[2]
+            except NoConnection:  # Ruckig found no profile of that duration
+                return np.inf
         return max(others, fixed + want)
 
     st = np.array([[stretch(k, j, cur[k][j], cur[k + 1][j]) for j in range(N)] for k in range(n - 1)])
