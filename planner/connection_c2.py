@@ -77,6 +77,20 @@ def _release():
     _solver = None
 
 
+def _end_position(prof, pa, va, aa) -> float:
+    """End position of a profile integrated from the start state with its phase durations
+    and jerks (pre-profiles included)."""
+    p, v, a = pa, va, aa
+    phases = []
+    for br in (prof.brake, prof.accel):
+        if br.duration > 0:
+            phases += [(br.t[i], br.j[i]) for i in range(2)]
+    phases += list(zip(prof.t, prof.j))
+    for t, j in phases:
+        p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
+    return p
+
+
 def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
     """Shortest duration of a jerk-limited connection."""
     return float(_solver.solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
@@ -88,6 +102,21 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     """The connection of duration >= T (exactly T unless T lies in a blocked interval):
     returns (durations (P,), coeffs (P, 4), duration)."""
     traj = _solver.solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
+    # shifted by the miss and solving again brings the miss down to rounding.
+    aim = pb
+    miss = pb - _end_position(traj.profiles[0][0], pa, va, aa)
+    for _ in range(3):
+        if abs(miss) <= 1e-13 * (1.0 + abs(pb)):
+            break
+        try:
+            again = _solver.solve(pa, va, aa, aim + miss, vb, ab, V, A, J, T if T > 0 else None)
+        except NoConnection:
+            break
+        miss2 = pb - _end_position(again.profiles[0][0], pa, va, aa)
+        if abs(miss2) >= abs(miss) or abs(again.duration - traj.duration) > 1e-9 * (1.0 + traj.duration):
+            break
+        traj, aim, miss = again, aim + miss, miss2
     prof = traj.profiles[0][0]
     durs, cfs = [], []
     for br in (prof.brake, prof.accel):  # pre-profiles (only when a state is outside the limits)

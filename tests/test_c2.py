@@ -73,3 +73,17 @@ def test_random_c2_problems_are_verified_or_refused(N, n, seed, mode, search):
         return
     assert p.verification.ok, p.verification.violations
     assert np.isfinite(p.total_time) and p.total_time >= p.lower_bound * (1 - 1e-9)
+
+
+def test_short_jerk_limited_connection_ends_exactly_on_its_via_point():
+    # Found by the property test above: Ruckig meets a target position only to about 1e-8;
+    # the last connection here is short, so the miss must be removed by re-aiming, not by a
+    # velocity-changing correction (which would leave the joint not quite at rest).
+    rng = np.random.default_rng(753)
+    scale = 10.0 ** rng.uniform(-1, 1)
+    lim = Limits(rng.uniform(0.5, 2, 2) / scale, rng.uniform(0.5, 2, 2) / scale ** 2, rng.uniform(0.5, 2, 2) / scale ** 3,
+                 np.full(2, -3.0), np.full(2, 3.0))
+    via = rng.uniform(-2.5, 2.5, size=(4, 2))
+    p = plan(Problem(via, lim, mode="unconstrained", continuity="C2"))
+    assert p.verification.ok, p.verification.violations
+    assert p.verification.max_via_error < 1e-9
