@@ -214,17 +214,18 @@ class PlanViewer:
         for h in self._geometry:
             h.remove()
         self._geometry = add_plan_geometry(self.server, plan, view.lift)
-        with self._lock:
-            self._plan = plan
-            self._t = 0.0
-            self._playing = True  # a new plan plays from its start
-            self._redraw = True
-            if self.gui_plan.value != plan.label:
-                self.gui_plan.value = plan.label
+        # The panels first, then the plan becomes current: whoever sees ``current`` sees them.
         self.gui_time.max = round(plan.total_time, 2)
         if tuple(self.gui_joint.options) != tuple(plan.joint_names):
             self.gui_joint.options = tuple(plan.joint_names)
         self.gui_info.content = plan.summary_markdown()
+        with self._lock:
+            if self.gui_plan.value != plan.label:
+                self.gui_plan.value = plan.label
+            self._plan = plan
+            self._t = 0.0
+            self._playing = True  # a new plan plays from its start
+            self._redraw = True
         self._label_play()
 
     def _take(self) -> None:
