@@ -56,12 +56,6 @@ class PairSet:
             out[f.name] = np.where(m, b, a)
         return PairSet(**out)
 
-    def take_rows(self, idx) -> "PairSet":
-        return PairSet(**{f.name: getattr(self, f.name)[idx] for f in fields(self)})
-
-    def take_columns(self, idx) -> "PairSet":
-        return PairSet(**{f.name: getattr(self, f.name)[:, idx] for f in fields(self)})
-
 
 def stop_pairs(via: np.ndarray) -> PairSet:
     """Pairs that stop on their via-point: both intervals vanished, at rest.
@@ -92,7 +86,7 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
     parts and the time scaling of eqs. (18)-(27), computed element by element by two
     compiled kernels with the same operations; the roots and powers of K stay in numpy.
     """
-    m1, K = coeffs.shape[0], coeffs.shape[1]
+    m1 = coeffs.shape[0]
     n = (m1 + 1) // 3
     rows = np.arange(n) if rows is None else np.asarray(rows)
     rows = rows.astype(np.int64, copy=False)

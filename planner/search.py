@@ -92,25 +92,6 @@ class Fitter:
         return pairs.duration.sum(axis=0) + self.connection_times(pairs, cols).sum(axis=0)
 
 
-def _parts(ps: PairSet, n: int):
-    """Time before and after the via-point of every pair (leading axis: pairs)."""
-    before, after = ps.dA.copy(), ps.dB.copy()
-    before[0], after[0] = 0.0, ps.dA[0] + ps.dB[0]
-    before[n - 1], after[n - 1] = ps.dA[n - 1] + ps.dB[n - 1], 0.0
-    return before, after
-
-
-def _top2_others(st: np.ndarray) -> np.ndarray:
-    """For every column j, the row-wise maximum over the other columns."""
-    N = st.shape[1]
-    if N == 1:
-        return np.zeros_like(st)
-    order = np.argsort(st, axis=1)
-    m1 = np.take_along_axis(st, order[:, -1:], axis=1)
-    m2 = np.take_along_axis(st, order[:, -2:-1], axis=1)
-    return np.where(np.arange(N)[None, :] == order[:, -1:], m2, m1)
-
-
 def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
             live, rows):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
@@ -157,14 +138,6 @@ def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C:
         a[kf, jf] = getattr(fitted, name)[r, x]
         a[ks, js] = getattr(fitter.stops, name)[ks, js]
     return cur, choice, improvable
-
-
-def synchronised_total(fitter: Fitter, pairs: PairSet) -> float:
-    """Sum over stretches of the slowest joint's shortest stretch (gaps ignored)."""
-    n = fitter.n
-    bef, aft = _parts(pairs, n)
-    conn = fitter.connection_times(pairs, np.arange(fitter.N))
-    return float((aft[:-1] + conn + bef[1:]).max(axis=1).sum())
 
 
 def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode: str = "constrained"):
