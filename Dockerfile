@@ -17,7 +17,8 @@ WORKDIR /app
 
 # Dependencies first, from pyproject.toml alone: this layer is rebuilt only when it changes.
 COPY pyproject.toml ./
-RUN python -c "import tomllib; print('\n'.join(tomllib.load(open('pyproject.toml', 'rb'))['project']['dependencies']))" > requirements.txt \
+# (the runtime dependencies and the "refine" extra, so that requests may ask for refinement)
+RUN python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; print('\n'.join(p['dependencies'] + p['optional-dependencies']['refine']))" > requirements.txt \
  && pip install -r requirements.txt
 
 # Then the code, installed without its dependencies (already there).

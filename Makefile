@@ -5,7 +5,7 @@
 PYTHON      ?= python3
 VENV        := .venv
 BIN         := $(VENV)/bin
-EXTRAS      := test,bench
+EXTRAS      := test,bench,refine
 # Rebuilt whenever pyproject.toml (or this file) is newer than it: the install re-runs then.
 STAMP       := $(VENV)/.installed
 CHROMIUM    := /usr/bin/chromium

@@ -31,7 +31,8 @@ def format_table(resp: PlanResponse) -> str:
     rep = resp.report
     lines.append("")
     lines.append(f"total time   {resp.total_time:.3f} s ({resp.mode})")
-    lines.append(f"lower bound  {rep.lower_bound:.3f} s (v+a, rest-to-rest over monotone stretches); "
+    kind = "v+a+j" if resp.continuity == "C2" else "v+a"
+    lines.append(f"lower bound  {rep.lower_bound:.3f} s ({kind}, rest-to-rest over monotone stretches); "
                  f"gap {rep.gap:.3f}")
     worst = {k: max(v) for k, v in rep.checks.max_ratio.model_dump().items() if v}
     lines.append("checks       " + ("ok" if rep.checks.ok else "FAILED") + "; max |x|/limit: " +
@@ -39,6 +40,12 @@ def format_table(resp: PlanResponse) -> str:
     for v in rep.checks.violations:
         lines.append("  violation: " + v)
     lines.append(f"compute      {rep.compute_ms:.1f} ms")
+    r = rep.refine
+    if r is not None:
+        what = (f"{r.ocqs_time:.3f} s -> {r.refined_time:.3f} s, {r.gain:.3f} s saved" if r.kept == "refined"
+                else f"OCQS's {r.ocqs_time:.3f} s kept: {r.reason}")
+        lines.append(f"refinement   {what} ({r.compute_ms:.0f} ms, {r.iterations} IPOPT iterations, "
+                     f"{r.steps} steps per stretch)")
     return "\n".join(lines)
 
 

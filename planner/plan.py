@@ -5,7 +5,8 @@
 3. Search over the pairs' outer knots (III.6).
 4. Compensation (III.4) with exact connections (replacing III.5), in the chosen mode;
    connections that would leave the position bounds make their pairs stop pairs.
-5. The trajectory, its verification and the report.
+5. The trajectory; on request its refinement towards the optimum (planner.refine);
+   its verification and the report.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from .errors import InfeasibleProblem, InvalidProblem
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
 from .problem import Problem
+from .refine import RefineReport
 from .scaling import scale_factor
 from .search import Fitter, SearchStats, run_search
 from .search_c2 import FLYING, flying_pairs, select_pairs_c2
@@ -61,6 +63,7 @@ class Plan:
     compute_ms: float
     notes: list[str] = field(default_factory=list)
     dynamics: DynamicsReport | None = None  # section III.7, when the torque was checked
+    refine: RefineReport | None = None  # the refinement, when asked for
 
     @property
     def total_time(self) -> float:
@@ -226,13 +229,20 @@ def plan(problem: Problem) -> Plan:
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
+    refined = None
+    if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
+        from .refine import refine_plan
+
+        traj, refined = refine_plan(problem, via, keep, index, traj,
+                                    problem_dynamics(problem) if problem.dynamics else None)
     check = verify(traj, problem)
     lb_joint = va_lower_bound(problem.via_points, V, A)
     if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
         lb_joint = vaj_lower_bound(problem.via_points, V, A, J)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report)
+    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report,
+                refine=refined)
 
 
 def _table(stats: SearchStats, pairs: PairSet, timing: Timing, assumed: float, N: int) -> list[JointReport]:

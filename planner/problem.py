@@ -64,6 +64,7 @@ class Problem:
     dynamics: bool = False  # torque check and dynamic scaling (section III.7)
     payload: bool = False  # the report's "6 (loaded)" link data
     torque_rate: float = 1000.0  # Hz at which the torque is computed and checked
+    refine: bool = False  # improve OCQS's plan towards the optimum (planner.refine)
 
     def __post_init__(self):
         try:
@@ -115,6 +116,12 @@ class Problem:
                 raise InvalidProblem("the dynamics need torque limits", field="limits.torque")
             if not (np.isfinite(self.torque_rate) and self.torque_rate > 0):
                 raise InvalidProblem("must be positive", field="torque_rate")
+        if self.refine:
+            from .refine import available
+
+            if not available():
+                raise InvalidProblem("refinement needs the optional 'refine' extra (casadi with IPOPT): "
+                                     "pip install 'ocqs[refine]'", field="refine")
         if self.joint_names is None:
             self.joint_names = [f"joint{j + 1}" for j in range(N)]
         elif len(self.joint_names) != N:

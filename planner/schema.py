@@ -78,7 +78,8 @@ class PlanRequest(BaseModel):
     limits: LimitsModel
     mode: Literal["constrained", "unconstrained"] = "constrained"
     continuity: Literal["C1", "C2"] = "C1"
-    refine: bool = False
+    refine: bool = Field(False, description="improve the OCQS plan towards the time-optimal one under the same "
+                                             "limits and continuity (an IPOPT transcription; slower)")
     search: SearchModel = Field(default_factory=SearchModel)
     dynamics: bool = Field(True, description="torque check and dynamic scaling with the robot's model (section III.7)")
     payload: bool = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
@@ -129,13 +130,6 @@ class PlanRequest(BaseModel):
             bad = [j for j in range(N) if v.position.lower[j] >= v.position.upper[j]]
             if bad:
                 raise ValueError(f"position: joint {bad[0]}: lower bound must be below the upper bound")
-        return v
-
-    @field_validator("refine")
-    @classmethod
-    def _refine_built(cls, v):
-        if v:
-            raise ValueError("refinement is not available in this version")
         return v
 
     @field_validator("payload")
@@ -190,6 +184,7 @@ class PlanRequest(BaseModel):
             robot=self.robot,
             dynamics=self.dynamics,
             payload=self.payload,
+            refine=self.refine,
         )
 
 
@@ -197,7 +192,8 @@ class PlanRequest(BaseModel):
 
 
 class Piece(BaseModel):
-    kind: str = Field(description="role of the piece: cubic, quadratic, connection or dwell")
+    kind: str = Field(description="role of the piece: cubic, quadratic, connection, dwell, or refined (a step of "
+                                  "the refinement's constant-acceleration or constant-jerk pieces)")
     t0: float
     t1: float
     coeffs: list[float] = Field(description="value(t) = sum_k coeffs[k] (t - t0)^k, request units")
@@ -277,6 +273,22 @@ class DynamicsModel(BaseModel):
     max_ratio: list[float]
 
 
+class RefineModel(BaseModel):
+    """What the refinement did (``refine: true``)."""
+
+    ocqs_time: float = Field(description="total time of the OCQS plan it started from (s)")
+    refined_time: float = Field(description="total time of the refined plan, kept or not (s); 0 if none was made")
+    gain: float = Field(description="seconds saved against the OCQS plan (0 when the OCQS plan is kept)")
+    compute_ms: float
+    steps: int = Field(description="steps per stretch of the transcription")
+    solver_status: str
+    iterations: int
+    dilation: float = Field(description="time factor (>= 1) applied to the solver's answer to meet every limit exactly")
+    kept: Literal["refined", "ocqs"] = Field(description="which plan the response carries")
+    reason: str = Field(description="why the OCQS plan was kept, when it was")
+    torque_rounds: int = Field(description="re-solves with lowered limits on stretches over a torque limit")
+
+
 class Report(BaseModel):
     per_joint: list[JointRow]
     checks: Checks
@@ -286,6 +298,7 @@ class Report(BaseModel):
     gap: float = Field(description="total_time / lower_bound")
     assumed_intervals: list[float]
     dynamics: DynamicsModel | None = None
+    refine: RefineModel | None = None
 
 
 class PlanResponse(BaseModel):
@@ -353,7 +366,8 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
                     compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
                     lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
                     assumed_intervals=_clean(plan.intervals),
-                    dynamics=None if plan.dynamics is None else DynamicsModel(**plan.dynamics.to_dict()))
+                    dynamics=None if plan.dynamics is None else DynamicsModel(**plan.dynamics.to_dict()),
+                    refine=None if plan.refine is None else RefineModel(**plan.refine.to_dict()))
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
                         joint_names=list(traj.joint_names), via_times=_clean(traj.via_times), pieces=pieces,
                         samples=samples, joint_trajectory=jt, report=report)

@@ -175,11 +175,13 @@ def test_command_line_prints_the_table():
     assert "joint1" in out.stdout and "lower bound" in out.stdout and "checks       ok" in out.stdout
 
 
-def test_command_line_refuses_a_capability_not_built_yet(tmp_path):
+def test_command_line_prints_the_refinement(tmp_path):
     req = json.loads((ROOT / "examples" / "puma600_report.json").read_text())
     req["refine"] = True
     f = tmp_path / "r.json"
     f.write_text(json.dumps(req))
-    out = subprocess.run([sys.executable, "-m", "planner", "plan", str(f)], capture_output=True, text=True,
-                         cwd=ROOT, timeout=120)
-    assert out.returncode == 2 and "refine" in out.stderr
+    out = subprocess.run([sys.executable, "-m", "planner", "plan", str(f), "--table"], capture_output=True,
+                         text=True, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    line = next(x for x in out.stdout.splitlines() if x.startswith("refinement"))
+    assert "13.992 s -> 13.15" in line and "checks       ok" in out.stdout
