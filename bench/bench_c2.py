@@ -1,6 +1,7 @@
 """C2 mode (jerk-limited everywhere) on the report's PUMA 600 case, against references.
 
-Prints, in one run: OCQS with continuity "C2" (constrained and unconstrained), the
+Prints, in one run: OCQS with continuity "C2" (constrained and unconstrained, alone and
+with the refinement when the 'refine' extra is installed), the
 jerk-aware lower bound (acceleration free at reversals), and Ruckig stopping at every
 via-point (each stretch a synchronised multi-DoF rest-to-rest move under v, a, j limits).
 
@@ -12,17 +13,10 @@ import time
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from planner import Limits, Problem, plan
-from planner.robots import PUMA600
+from puma import A, J, V, VIA, limits
 
-VIA = np.deg2rad([[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                  [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10], [100, -70, -10, 60, 50, 10],
-                  [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]])
-V, A, J = (np.deg2rad(x) for x in ([100, 95, 100, 150, 130, 110], [45, 40, 75, 70, 90, 80], [60, 60, 55, 70, 75, 70]))
-
-
-def limits():
-    return Limits(V, A, J, PUMA600.lower, PUMA600.upper)
+from planner import Problem, plan
+from planner.refine import available
 
 
 def ruckig_stop_and_go() -> float:
@@ -41,12 +35,12 @@ def ruckig_stop_and_go() -> float:
     return total
 
 
-def timed(mode, repeats=5):
-    plan(Problem(VIA, limits(), mode=mode, continuity="C2"))  # compile / warm caches
+def timed(mode, repeats=5, refine=False):
+    plan(Problem(VIA, limits(), mode=mode, continuity="C2", refine=refine))  # compile / warm caches
     ts = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        p = plan(Problem(VIA, limits(), mode=mode, continuity="C2"))
+        p = plan(Problem(VIA, limits(), mode=mode, continuity="C2", refine=refine))
         ts.append(time.perf_counter() - t0)
     return p, float(np.median(ts)) * 1e3
 
@@ -55,9 +49,12 @@ def main():
     ref = ruckig_stop_and_go()
     print("PUMA 600, report case, C2 (acceleration continuous, |jerk| <= limit everywhere)")
     print(f"{'':34s} {'T [s]':>8s} {'bound':>8s} {'gap':>6s} {'ok':>5s} {'plan [ms]':>10s}")
-    for mode in ("constrained", "unconstrained"):
-        p, ms = timed(mode)
-        print(f"OCQS C2 {mode:26s} {p.total_time:8.3f} {p.lower_bound:8.3f} {p.gap:6.3f} {str(p.verification.ok):>5s} "
+    runs = [(m, False) for m in ("constrained", "unconstrained")]
+    runs += [(m, True) for m in ("constrained", "unconstrained")] if available() else []
+    for mode, refine in runs:
+        p, ms = timed(mode, refine=refine)
+        label = ("OCQS C2 + refine " if refine else "OCQS C2 ") + mode
+        print(f"{label:34s} {p.total_time:8.3f} {p.lower_bound:8.3f} {p.gap:6.3f} {str(p.verification.ok):>5s} "
               f"{ms:10.1f}")
     bound = p.lower_bound
     print(f"{'Ruckig stop-and-go (v, a, j)':34s} {ref:8.3f} {bound:8.3f} {ref / bound:6.3f}")

@@ -38,13 +38,7 @@ REPEATS = 3 if args.quick else 20
 SIZES = {10: 3, 100: 1} if args.quick else {10: 5, 100: 3, 1000: 1}  # n -> repeats
 DENSE = 200_001  # samples for the sampled limit check
 
-VIA = np.deg2rad([[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                  [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10],
-                  [100, -70, -10, 60, 50, 10], [-10, -10, 100, -100, -40, 30],
-                  [-50, 10, 50, -30, 10, 20]])
-V = np.deg2rad([100, 95, 100, 150, 130, 110])
-A = np.deg2rad([45, 40, 75, 70, 90, 80])
-J = np.deg2rad([60, 60, 55, 70, 75, 70])
+from puma import A, J, V, VIA  # noqa: E402  (the report's case, shared by the bench scripts)
 
 
 def make_problem(via, mode="constrained", search=True):

@@ -27,13 +27,7 @@ parser.add_argument("--sizes", type=int, nargs="*", default=[10, 100, 1000])
 parser.add_argument("--mode", default="constrained", choices=["constrained", "unconstrained"])
 args = parser.parse_args()
 
-VIA = np.deg2rad([[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                  [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10],
-                  [100, -70, -10, 60, 50, 10], [-10, -10, 100, -100, -40, 30],
-                  [-50, 10, 50, -30, 10, 20]])
-V = np.deg2rad([100, 95, 100, 150, 130, 110])
-A = np.deg2rad([45, 40, 75, 70, 90, 80])
-J = np.deg2rad([60, 60, 55, 70, 75, 70])
+from puma import A, J, V, VIA  # noqa: E402  (the report's case, shared by the bench scripts)
 
 
 def make_problem(via):

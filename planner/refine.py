@@ -109,7 +109,7 @@ def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False):
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITER,
             "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11, "ipopt.bound_relax_factor": 0.0,
             "ipopt.mu_strategy": "adaptive", **(WARM if warm else {})}
-    return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0], len(blocks)
+    return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0]
 
 
 class _Layout:
@@ -355,7 +355,7 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     n, N = via.shape
     S, c2, shared = n - 1, continuity == "C2", mode == "constrained"
     lay = _Layout(S, N, steps, c2, shared)
-    solver, size, _ = _solver(S, N, steps, c2, shared, start is not None or x0 is not None)
+    solver, size = _solver(S, N, steps, c2, shared, start is not None or x0 is not None)
     assert size == lay.size
     scale = np.ones(S) if stretch_scale is None else np.asarray(stretch_scale, float)
     # no stretch can be faster than its largest displacement at top speed
