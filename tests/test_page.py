@@ -153,3 +153,35 @@ def test_the_continuity_choice_is_sent(page, service):
     plan_and_wait(page)
     same = httpx.post(base + "/plan", json=dict(PUMA_EXAMPLE, continuity="C2"), timeout=120, trust_env=False).json()
     assert page.text_content("#total-time") == f"{same['total_time']:.3f} s"
+
+
+def test_the_refine_choice_is_sent_and_its_outcome_shown(page, service):
+    base, _ = service
+    assert page.get_attribute("#refine", "data-loc") == "refine"  # a 422 naming the field lands next to it
+    assert not page.is_checked("#refine")  # the example does not refine
+    with page.expect_request(lambda r: r.url.endswith("/plan") and r.method == "POST") as sent:
+        plan_and_wait(page)
+    plain = sent.value.post_data_json
+    assert plain["refine"] is False
+    assert page.is_hidden("#refine-summary")  # report.refine is null
+
+    page.check("#refine")
+    with page.expect_request(lambda r: r.url.endswith("/plan") and r.method == "POST") as sent:
+        plan_and_wait(page)
+    assert sent.value.post_data_json == dict(plain, refine=True)  # the same request, refined
+    line = page.locator("#refine-summary")
+    assert line.is_visible()
+    same = httpx.post(base + "/plan", json=dict(PUMA_EXAMPLE, refine=True), timeout=120, trust_env=False).json()
+    refine = same["report"]["refine"]
+    assert refine["kept"] == "refined"  # the report's case: the refinement is faster and verified
+    m = re.fullmatch(r"refined: (\d+\.\d{3}) s → (\d+\.\d{3}) s \((\d+\.\d{3}) s saved, \d+ ms, (\d+) iterations\)",
+                     line.text_content())
+    assert m, line.text_content()
+    assert m.groups() == (f"{refine['ocqs_time']:.3f}", f"{refine['refined_time']:.3f}", f"{refine['gain']:.3f}",
+                          str(refine["iterations"]))
+    assert page.text_content("#total-time") == f"{same['total_time']:.3f} s" == f"{refine['refined_time']:.3f} s"
+    line.scroll_into_view_if_needed()
+    screenshot(page, "page-refined")
+    # The other outcome, as the page words it.
+    kept = page.evaluate("() => refineText({kept: 'ocqs', reason: 'the refined plan failed the verifier'})")
+    assert kept == "refinement kept the OCQS plan: the refined plan failed the verifier"

@@ -281,3 +281,17 @@ def test_summary_names_the_continuity_of_the_plan():
     req = PlanRequest.model_validate(body)
     vp = load_plan(plan_request(req).model_dump(), req)
     assert vp.continuity == "C2" and " C2 " in vp.summary_markdown()
+
+
+def test_summary_says_refined_with_the_seconds_saved(puma_response):
+    body = dict(PUMA_EXAMPLE, refine=True, sample_rate=20)
+    response = plan_request(PlanRequest.model_validate(body)).model_dump(mode="json")
+    refine = response["report"]["refine"]
+    assert refine["kept"] == "refined"
+    md = load_plan(response, body).summary_markdown()
+    assert f" refined ({refine['gain']:.3f} s saved) " in md
+    # Without the refinement: report.refine null, or absent in an older saved response.
+    assert "refined" not in load_plan(puma_response).summary_markdown()
+    older = json.loads(json.dumps(puma_response))
+    del older["report"]["refine"]
+    assert "refined" not in load_plan(older).summary_markdown()

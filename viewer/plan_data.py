@@ -103,8 +103,10 @@ class ViewerPlan:
         worst = {k: max(v) for k, v in checks["max_ratio"].items() if v}
         names = {"velocity": "v", "acceleration": "a", "jerk": "j", "torque": "τ"}
         ratios = ", ".join(f"{names.get(k, k)} {v:.3f}" for k, v in worst.items())
+        refine = rep.get("refine") or {}  # absent or null without "refine": true
+        refined = f"refined ({refine.get('gain', 0.0):.3f} s saved) · " if refine.get("kept") == "refined" else ""
         lines = [
-            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {self.continuity} · "
+            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {self.continuity} · {refined}"
             f"{len(self.via_q)} via-points",
             "",
             "| | |",

@@ -126,6 +126,7 @@ function fillForm(req) {
   $("#theta-div").value = fmt(req.search?.theta_div ?? (state.units === "deg" ? 10 : Math.PI / 18));
   $("#tol").value = fmt(req.search?.tol ?? 0.01);
   $("#dynamics").checked = req.dynamics ?? true;
+  $("#refine").checked = req.refine ?? false;
   $("#sample-rate").value = fmt(req.sample_rate ?? 100);
   buildViaTable(req.via_points);
   buildLimitsTable(req.limits);
@@ -150,7 +151,7 @@ function defaultRequest(r) {
     robot: r.name, units: state.units, via_points: via, mode: $("#mode").value,
     limits: { velocity: Array(N).fill(1 * f), acceleration: Array(N).fill(2 * f), jerk: Array(N).fill(5 * f) },
     search: { enabled: $("#search-enabled").checked, theta_div: 10 * Math.PI / 180 * f, tol: 0.01 },
-    dynamics: $("#dynamics").checked, sample_rate: Number($("#sample-rate").value) || 100,
+    dynamics: $("#dynamics").checked, refine: $("#refine").checked, sample_rate: Number($("#sample-rate").value) || 100,
   };
 }
 
@@ -196,7 +197,7 @@ function readForm() {
     robot: $("#robot").value, units: $("#units").value, via_points: via, intervals: null, limits,
     mode: $("#mode").value, continuity: $("#continuity").value,
     search: { enabled: $("#search-enabled").checked, theta_div: num($("#theta-div")), tol: num($("#tol")) },
-    dynamics: $("#dynamics").checked, sample_rate: num($("#sample-rate")),
+    dynamics: $("#dynamics").checked, refine: $("#refine").checked, sample_rate: num($("#sample-rate")),
   };
 }
 
@@ -290,6 +291,9 @@ function showResult(req, plan) {
   checks.textContent = `${rep.checks.ok ? "ok" : "FAILED"} (max |x|/limit: ${worst})`;
   checks.className = rep.checks.ok ? "ok" : "failed";
   $("#compute-ms").textContent = `${rep.compute_ms.toFixed(0)} ms`;
+  const refine = $("#refine-summary");
+  refine.hidden = !rep.refine;
+  refine.textContent = rep.refine ? refineText(rep.refine) : "";
 
   const id = plan.id;
   const viewerLink = $("#viewer-link");
@@ -321,6 +325,13 @@ function showResult(req, plan) {
   if (keep && Number(keep) < plan.joint_names.length) sel.value = keep;
   $("#result").hidden = false;
   drawPlots();
+}
+
+// What the refinement did (report.refine, present with "refine": true).
+function refineText(r) {
+  if (r.kept !== "refined") return `refinement kept the OCQS plan: ${r.reason}`;
+  return `refined: ${r.ocqs_time.toFixed(3)} s → ${r.refined_time.toFixed(3)} s (${r.gain.toFixed(3)} s saved, `
+    + `${r.compute_ms.toFixed(0)} ms, ${r.iterations} iterations)`;
 }
 
 // ---- plots -------------------------------------------------------------------------
