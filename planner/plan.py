@@ -229,16 +229,17 @@ def plan(problem: Problem) -> Plan:
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
+    lb_joint = va_lower_bound(problem.via_points, V, A)
+    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
+        lb_joint = vaj_lower_bound(problem.via_points, V, A, J)
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
         from .refine import refine_plan
 
         traj, refined = refine_plan(problem, via, keep, index, traj,
-                                    problem_dynamics(problem) if problem.dynamics else None)
+                                    problem_dynamics(problem) if problem.dynamics else None,
+                                    lower_bound=float(lb_joint.max()))
     check = verify(traj, problem)
-    lb_joint = va_lower_bound(problem.via_points, V, A)
-    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
-        lb_joint = vaj_lower_bound(problem.via_points, V, A, J)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
     return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report,

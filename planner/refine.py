@@ -145,10 +145,14 @@ def _durations(T, S, N, shared):
     return np.repeat(np.asarray(T, float)[:, None], N, axis=1) if shared else np.asarray(T, float)
 
 
-def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale):
+def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_est):
     """Variable bounds: limits tightened by TIGHTEN and divided per stretch by
     ``stretch_scale`` (velocity / K, acceleration / K^2, jerk / K^3), via-points and rest
-    fixed."""
+    fixed.
+
+    Position bounds hold at the nodes only, so they are pulled in by A h^2 / 8, the most a
+    path with |p''| <= A can bulge beyond the chord of a step of duration h (h_est (K, N),
+    the expected step durations)."""
     S, N, M, c2 = lay.S, lay.N, lay.M, lay.c2
     K = S * M
     f = 1.0 - TIGHTEN
@@ -160,6 +164,10 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale):
     hi = [np.full(lay.nT, inf)]
     pl = np.where(np.isfinite(lower), lower, -inf) * np.ones((K + 1, N))
     pu = np.where(np.isfinite(upper), upper, inf) * np.ones((K + 1, N))
+    bulge = A[None, :] * np.asarray(h_est, float) ** 2 / 8.0
+    bulge = np.maximum(np.concatenate([bulge, bulge[-1:]]), np.concatenate([bulge[:1], bulge]))
+    pl, pu = pl + bulge, pu - bulge
+    pl, pu = np.minimum(pl, pu), np.maximum(pl, pu)
     nodes = np.arange(0, K + 1, M)
     pl[nodes], pu[nodes] = via, via
     vb = f * V[None, :] / node_k * np.ones((K + 1, N))
@@ -342,13 +350,14 @@ class Solution:
 
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
-          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None) -> Solution:
+          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 1.0) -> Solution:
     """One transcription solve and its exact, dilated plan.
 
     via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
     instants give the durations); otherwise ``T_guess`` (S,) or (S, N), straight lines.
     ``stretch_scale`` (S,): per-stretch factors K >= 1 lowering the limits there
     (velocity / K, acceleration / K^2, jerk / K^3), the dynamic scaling's lever.
+    ``margin`` scales the step durations the position bounds' margin is computed for.
     """
     ca = _casadi()
     via = np.asarray(via, float)
@@ -372,7 +381,9 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
                 T0 = np.repeat(T0[:, None], N, axis=1)
         T0 = np.maximum(T0, T_min)
         x0 = _initial(lay, start, via, T0)
-    lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale)
+    D_est = _durations(lay.unpack(x0)[0], S, N, shared)
+    h_est = margin * np.repeat(D_est / steps, steps, axis=0)
+    lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est)
     x0 = np.clip(x0, lbx, ubx)
     res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
     stats = solver.stats()
@@ -388,13 +399,14 @@ TORQUE_ROUNDS = 10
 MARGIN = 1e-3  # as planner.dynamic_scaling: factors raised so that torque between samples holds
 
 
-def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS):
+def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0):
     """The refinement step of :func:`planner.plan.plan`: OCQS's final plan ``ocqs`` (its
     via instants over all original rows) in, (trajectory, RefineReport) out, the better
     verified of the two plans.
 
     ``via`` are the merged rows (``keep`` marks them among the original rows, ``index``
-    maps every original row to its merged one). With ``dyn``, the torque is checked along
+    maps every original row to its merged one). A plan at ``lower_bound`` is optimal and
+    kept as it is. With ``dyn``, the torque is checked along
     the refined plan like section III.7 does along OCQS's: the stretches holding a sample
     over its limit get their limits lowered by the factor K* of eqs. (54)-(57) (velocity /
     K*, acceleration / K*^2, jerk / K*^3) and the program is solved again from the last
@@ -406,11 +418,17 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     lim = problem.limits
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
+    if ocqs.total_time <= lower_bound * (1 + 1e-9):
+        rep.reason = "OCQS's plan is at the lower bound: it is optimal already"
+        rep.compute_ms = (time.perf_counter() - t0) * 1e3
+        return ocqs, rep
     start = Trajectory(ocqs.breaks, ocqs.coeffs, ocqs.kinds, np.asarray(ocqs.via_times)[:, keep], names)
     args = (via, lim.velocity, lim.acceleration, lim.jerk, lim.lower, lim.upper)
     kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
     try:
         sol = solve(*args, start=start, **kw)
+        if _leaves_bounds(sol.trajectory, lim):  # bulged past a position bound between nodes
+            sol = solve(*args, start=start, margin=2.0, **kw)
         traj = sol.trajectory
         rep.solver_status, rep.iterations, rep.dilation = sol.status, sol.iterations, sol.dilation
         if dyn is not None:
@@ -432,6 +450,14 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
         rep.kept, rep.gain = "refined", ocqs.total_time - traj.total_time
     rep.compute_ms = (time.perf_counter() - t0) * 1e3
     return (traj if rep.kept == "refined" else ocqs), rep
+
+
+def _leaves_bounds(traj: Trajectory, lim) -> bool:
+    for j in range(traj.n_joints):
+        lo, hi = _range(np.asarray(traj.coeffs[j]), np.diff(traj.breaks[j]), 0)
+        if lo.min() < lim.lower[j] or hi.max() > lim.upper[j]:
+            return True
+    return False
 
 
 def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineReport) -> Trajectory:
