@@ -3,7 +3,8 @@
 For C1 and C2, constrained and unconstrained, prints OCQS alone, OCQS + refinement (the
 solve warm-started from OCQS's plan) and a cold start of the same refinement from uniform
 timing (equal stretch durations summing to the assumed time, straight lines), with their
-totals, the verifier's verdict and the compute times (minimum of the repeats), and the
+totals, the verifier's verdict and the compute times (the plans: minimum of the repeats;
+the warm and cold solves: run in turns, median of three times as many), and the
 constrained results against the general NLP's optimum measured with casadi + IPOPT
 (13.151 s C1, 16.032 s C2; docs/REPRODUCTION.md).
 
@@ -32,11 +33,25 @@ def best_of(fn, repeats):
     return out, min(ts) * 1e3
 
 
+def interleaved(fns, repeats):
+    """Run the functions in turns (so that the machine's load falls on all alike); their
+    last results and their median times in ms."""
+    ts = [[] for _ in fns]
+    outs = [None] * len(fns)
+    for _ in range(repeats):
+        for i, fn in enumerate(fns):
+            t0 = time.perf_counter()
+            outs[i] = fn()
+            ts[i].append(time.perf_counter() - t0)
+    return outs, [float(np.median(t)) * 1e3 for t in ts]
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
-    print("PUMA 600, report case; times are the minimum of", args.repeats, "runs")
+    print(f"PUMA 600, report case; plan times: minimum of {args.repeats} runs; solve times: median of "
+          f"{3 * args.repeats}, warm and cold in turns")
     print(f"{'':40s} {'T [s]':>8s} {'vs opt':>7s} {'ok':>5s} {'iter':>5s} {'ms':>8s}")
     ratios = []
     for cont in ("C1", "C2"):
@@ -51,10 +66,9 @@ def main():
             lim = problem().limits
             T0 = np.full(VIA.shape[0] - 1, base.intervals.sum() / (VIA.shape[0] - 1))
             solve_args = (VIA, lim.velocity, lim.acceleration, lim.jerk, lim.lower, lim.upper)
-            warm, ms_w = best_of(lambda: refine.solve(*solve_args, continuity=cont, mode=mode, start=base.trajectory),
-                                 args.repeats)
-            cold, ms_c = best_of(lambda: refine.solve(*solve_args, continuity=cont, mode=mode, T_guess=T0),
-                                 args.repeats)
+            (warm, cold), (ms_w, ms_c) = interleaved(
+                [lambda: refine.solve(*solve_args, continuity=cont, mode=mode, start=base.trajectory),
+                 lambda: refine.solve(*solve_args, continuity=cont, mode=mode, T_guess=T0)], 3 * args.repeats)
             opt = OPTIMUM[cont] if mode == "constrained" else None
 
             def row(label, T, ok, it, ms):

@@ -240,32 +240,23 @@ def _exact_controls(u0, h, via_j, c2):
     acceleration in C2). Linear in the controls: E u = b."""
     K = len(u0)
     M = K // (len(via_j) - 1)
-    # state after each step as a linear map of the controls: x_{i+1} = F_i x_i + G_i u_i
-    nx = 3 if c2 else 2
-    rows = []
-    rhs = []
-    X = np.zeros((nx, K))  # sensitivity of the current state to every control
-    x0 = np.zeros(nx)
-    x0[0] = via_j[0]
-    base = x0.copy()
-    for i in range(K):
-        d = h[i]
-        if c2:
-            F = np.array([[1, d, d * d / 2], [0, 1, d], [0, 0, 1]])
-            G = np.array([d ** 3 / 6, d * d / 2, d])
-        else:
-            F = np.array([[1, d], [0, 1]])
-            G = np.array([d * d / 2, d])
-        X = F @ X
-        X[:, i] += G
-        base = F @ base
-        if (i + 1) % M == 0:
-            k = (i + 1) // M
-            rows.append(X[0].copy())
-            rhs.append(via_j[k] - base[0])
-    rows += [X[1].copy()] + ([X[2].copy()] if c2 else [])
-    rhs += [-base[1]] + ([-base[2]] if c2 else [])
-    E, b = np.array(rows), np.array(rhs)
+    # From rest, control i (held over step i, of duration h_i, ending tau before node m)
+    # moves the state at node m by: C1 (acceleration) p += h^2/2 + h tau, v += h;
+    # C2 (jerk) p += h^3/6 + h^2 tau/2 + h tau^2/2, v += h^2/2 + h tau, a += h.
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    m = np.concatenate([np.arange(M, K + 1, M), [K]])  # via nodes 1..n-1, then the end again
+    tau = t[m][:, None] - t[1:][None, :]
+    before = np.arange(K)[None, :] < m[:, None]
+    hh = h[None, :]
+    if c2:
+        P = hh ** 3 / 6 + hh ** 2 * tau / 2 + hh * tau ** 2 / 2
+        rest = [hh ** 2 / 2 + hh * tau, hh * np.ones_like(tau)]
+    else:
+        P = hh ** 2 / 2 + hh * tau
+        rest = [hh * np.ones_like(tau)]
+    S = len(m) - 1
+    E = np.vstack([P[:S]] + [r[-1:] for r in rest]) * np.vstack([before[:S]] + [before[-1:]] * len(rest))
+    b = np.concatenate([via_j[1:] - via_j[0], np.zeros(len(rest))])
     r = b - E @ u0
     for _ in range(2):  # one more pass removes what rounding left of the first
         u0 = u0 + E.T @ np.linalg.lstsq(E @ E.T, r, rcond=None)[0]
