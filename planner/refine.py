@@ -33,6 +33,8 @@ from .verify import _range
 STEPS = 20  # steps per stretch: 0.04 % (C1) and 0.09 % (C2) above the optimum on the report's case
 TIGHTEN = 1e-7  # relative margin on every limit inside the program; the dilation takes the rest
 MAX_ITER = 3000
+WALL_TIME = 8.0  # s of IPOPT per solve; its last iterate is then made exact like a converged one
+MAX_STEPS = 12000  # stretches x steps x joints; a larger problem keeps OCQS's plan (the reason says so)
 
 
 @dataclass
@@ -108,7 +110,7 @@ def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False):
     nlp = {"x": x, "f": ca.sum1(T), "g": ca.vertcat(*[ca.vec(e) for e in g])}
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITER,
             "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11, "ipopt.bound_relax_factor": 0.0,
-            "ipopt.mu_strategy": "adaptive", **(WARM if warm else {})}
+            "ipopt.mu_strategy": "adaptive", "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {})}
     return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0]
 
 
@@ -409,8 +411,11 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     lim = problem.limits
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
-    if ocqs.total_time <= lower_bound * (1 + 1e-9):
-        rep.reason = "OCQS's plan is at the lower bound: it is optimal already"
+    size = (via.shape[0] - 1) * steps * via.shape[1]
+    if ocqs.total_time <= lower_bound * (1 + 1e-9) or size > MAX_STEPS:
+        rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
+                      f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "
+                      f"= {size} steps, over {MAX_STEPS}")
         rep.compute_ms = (time.perf_counter() - t0) * 1e3
         return ocqs, rep
     start = Trajectory(ocqs.breaks, ocqs.coeffs, ocqs.kinds, np.asarray(ocqs.via_times)[:, keep], names)
