@@ -20,6 +20,7 @@ faster than OCQS's.
 
 from __future__ import annotations
 
+import threading
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -34,6 +35,9 @@ STEPS = 20  # steps per stretch: 0.04 % (C1) and 0.09 % (C2) above the optimum o
 TIGHTEN = 1e-7  # relative margin on every limit inside the program; the dilation takes the rest
 MAX_ITER = 3000
 WALL_TIME = 8.0  # s of IPOPT per solve; its last iterate is then made exact like a converged one
+# One solve at a time per process: two threads in the same casadi solver crash the
+# process (a test does it), and IPOPT's MUMPS keeps global state.
+_LOCK = threading.Lock()
 MAX_STEPS = 12000  # stretches x steps x joints; a larger problem keeps OCQS's plan (the reason says so)
 
 
@@ -357,8 +361,7 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     n, N = via.shape
     S, c2, shared = n - 1, continuity == "C2", mode == "constrained"
     lay = _Layout(S, N, steps, c2, shared)
-    solver, size = _solver(S, N, steps, c2, shared, start is not None or x0 is not None)
-    assert size == lay.size
+    warm = start is not None or x0 is not None
     scale = np.ones(S) if stretch_scale is None else np.asarray(stretch_scale, float)
     # no stretch can be faster than its largest displacement at top speed
     T_min = np.abs(np.diff(via, axis=0)) / (V[None, :] / scale[:, None]) * (1 - 1e-12)
@@ -378,8 +381,11 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     h_est = margin * np.repeat(D_est / steps, steps, axis=0)
     lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est)
     x0 = np.clip(x0, lbx, ubx)
-    res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
-    stats = solver.stats()
+    with _LOCK:
+        solver, size = _solver(S, N, steps, c2, shared, warm)
+        assert size == lay.size
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
     x = np.asarray(res["x"]).ravel()
     T, _, _, _, U = lay.unpack(x)
     D = _durations(T, S, N, shared)
