@@ -50,11 +50,14 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     acceleration at a reversal is free except for its sign: at a maximum of the position it
     is <= 0, at a minimum >= 0 (the start and the end are at rest with zero acceleration).
     Each stretch's time-optimal jerk-limited profile (Ruckig) is minimised over those
-    accelerations on a grid of 11 values per end (those from which the velocity limit cannot
+    accelerations: a grid of 11 values per end (those from which the velocity limit cannot
     be kept under the jerk limit excluded), the extremes (+-A, the joint already
-    decelerating into the reversal and accelerating out of it) included; the stretches do
-    not interact, since one acceleration at a reversal suits both its stretches. Setting the
-    reversal accelerations to zero instead would not give a lower bound.
+    decelerating into the reversal and accelerating out of it) included, then a bounded
+    Nelder-Mead polish from the three best grid points (the minimum can lie between grid
+    points: a test found a stretch 0.6 % below its grid minimum). The stretches do not
+    interact, since one acceleration at a reversal suits both its stretches. Setting the
+    reversal accelerations to zero instead would not give a lower bound. The minimisation
+    is numerical: a local polish, not a proof of the global minimum (docs/ALGORITHM.md).
     """
     from .connection_c2 import NoConnection, min_time_c2
 
@@ -72,8 +75,44 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
         V, A, J = float(vlim[j]), float(alim[j]), float(jlim[j])
         for i in range(len(e) - 1):
             d = np.sign(e[i + 1] - e[i])
-            starts = [0.0] if i == 0 else grid
-            ends = [0.0] if i == len(e) - 2 else grid
-            out[j] += min(t_opt(e[i], 0.0, f0 * d * A, e[i + 1], 0.0, -f1 * d * A, V, A, J)
-                          for f0 in starts for f1 in ends)
+            free0, free1 = i > 0, i < len(e) - 2  # the start and the end are at rest, a = 0
+
+            def f(x, e0=e[i], e1=e[i + 1], d=d, free0=free0, free1=free1):
+                x = np.clip(x, 0.0, 1.0)
+                f0 = x[0] if free0 else 0.0
+                f1 = x[-1] if free1 else 0.0
+                return t_opt(e0, 0.0, f0 * d * A, e1, 0.0, -f1 * d * A, V, A, J)
+
+            dims = int(free0) + int(free1)
+            out[j] += _minimise(f, dims, grid)
     return out
+
+
+def _minimise(f, dims: int, grid) -> float:
+    """min of f over [0, 1]^dims: the grid's best, polished by bounded Nelder-Mead from
+    its three best points."""
+    if dims == 0:
+        return float(f(np.zeros(1)))
+    from scipy.optimize import minimize
+
+    pts = np.array(np.meshgrid(*[grid] * dims, indexing="ij")).reshape(dims, -1).T
+    vals = np.array([f(p) for p in pts])
+    best = float(vals.min())
+    for k in np.argsort(vals)[:3]:
+        if not np.isfinite(vals[k]):
+            break
+        r = minimize(f, pts[k], method="Nelder-Mead", bounds=[(0.0, 1.0)] * dims,
+                     options={"xatol": 1e-6, "fatol": 1e-9, "initial_simplex": _simplex(pts[k], 0.05)})
+        best = min(best, float(r.fun))
+    return best
+
+
+def _simplex(x0, step):
+    """A start simplex inside [0, 1]^n around x0."""
+    n = len(x0)
+    s = [np.array(x0, float)]
+    for i in range(n):
+        p = np.array(x0, float)
+        p[i] = p[i] + step if p[i] + step <= 1.0 else p[i] - step
+        s.append(p)
+    return np.array(s)

@@ -178,18 +178,33 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     pl[nodes], pu[nodes] = via, via
     vb = f * V[None, :] / node_k * np.ones((K + 1, N))
     vb[0] = vb[-1] = 0.0
+    # A via-point on a position bound: the path touches the bound there, so it is at rest
+    # and curves inward: v = 0, and the acceleration (C2: at the node; C1: the controls
+    # of both adjacent steps) points away from the bound.
+    on_hi = np.zeros((K + 1, N), bool)
+    on_lo = np.zeros((K + 1, N), bool)
+    on_hi[nodes] = via >= np.where(np.isfinite(upper), upper, inf)[None, :]
+    on_lo[nodes] = via <= np.where(np.isfinite(lower), lower, -inf)[None, :]
+    vb[on_hi | on_lo] = 0.0
     lo += [pl.T.ravel(), (-vb).T.ravel()]
     hi += [pu.T.ravel(), vb.T.ravel()]
     if c2:
         ab = f * A[None, :] / node_k ** 2 * np.ones((K + 1, N))
         ab[0] = ab[-1] = 0.0
+        ab_lo, ab_hi = -ab, ab.copy()
+        ab_hi[on_hi] = 0.0
+        ab_lo[on_lo] = 0.0
         ub = f * J[None, :] / ks ** 3 * np.ones((K, N))
-        lo += [(-ab).T.ravel(), (-ub).T.ravel()]
-        hi += [ab.T.ravel(), ub.T.ravel()]
+        lo += [ab_lo.T.ravel(), (-ub).T.ravel()]
+        hi += [ab_hi.T.ravel(), ub.T.ravel()]
     else:
         ub = f * A[None, :] / ks ** 2 * np.ones((K, N))
-        lo.append((-ub).T.ravel())
-        hi.append(ub.T.ravel())
+        u_lo, u_hi = -ub, ub.copy()
+        for on, bound in ((on_hi, u_hi), (on_lo, u_lo)):
+            step = on[:-1] | on[1:]  # the steps before and after such a node
+            bound[step] = 0.0
+        lo.append(u_lo.T.ravel())
+        hi.append(u_hi.T.ravel())
     return np.concatenate(lo), np.concatenate(hi)
 
 
@@ -347,14 +362,15 @@ class Solution:
 
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
-          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 1.0) -> Solution:
+          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0) -> Solution:
     """One transcription solve and its exact, dilated plan.
 
     via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
     instants give the durations); otherwise ``T_guess`` (S,) or (S, N), straight lines.
     ``stretch_scale`` (S,): per-stretch factors K >= 1 lowering the limits there
     (velocity / K, acceleration / K^2, jerk / K^3), the dynamic scaling's lever.
-    ``margin`` scales the step durations the position bounds' margin is computed for.
+    ``margin`` scales the step durations of the start (of ``x0`` when given) for which the
+    position bounds are pulled in between nodes (0: the bounds hold at the nodes only).
     """
     ca = _casadi()
     via = np.asarray(via, float)
@@ -404,8 +420,8 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     verified of the two plans.
 
     ``via`` are the merged rows (``keep`` marks them among the original rows, ``index``
-    maps every original row to its merged one). A plan at ``lower_bound`` is optimal and
-    kept as it is. With ``dyn``, the torque is checked along
+    maps every original row to its merged one). A C1 plan at ``lower_bound`` (closed form,
+    rigorous) is optimal and kept as it is. With ``dyn``, the torque is checked along
     the refined plan like section III.7 does along OCQS's: the stretches holding a sample
     over its limit get their limits lowered by the factor K* of eqs. (54)-(57) (velocity /
     K*, acceleration / K*^2, jerk / K*^3) and the program is solved again from the last
@@ -418,7 +434,8 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
     size = (via.shape[0] - 1) * steps * via.shape[1]
-    if ocqs.total_time <= lower_bound * (1 + 1e-9) or size > MAX_STEPS:
+    at_bound = problem.continuity == "C1" and ocqs.total_time <= lower_bound * (1 + 1e-9)
+    if at_bound or size > MAX_STEPS:
         rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
                       f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "
                       f"= {size} steps, over {MAX_STEPS}")
@@ -429,8 +446,11 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
     try:
         sol = solve(*args, start=start, **kw)
-        if _leaves_bounds(sol.trajectory, lim):  # bulged past a position bound between nodes
-            sol = solve(*args, start=start, margin=2.0, **kw)
+        for _ in range(2):  # bulged past a position bound between nodes: pull the bounds in
+            if not _leaves_bounds(sol.trajectory, lim):
+                break
+            kw["margin"] = 1.5
+            sol = solve(*args, x0=sol.x, **kw)
         traj = sol.trajectory
         rep.solver_status, rep.iterations, rep.dilation = sol.status, sol.iterations, sol.dilation
         if dyn is not None:

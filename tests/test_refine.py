@@ -246,11 +246,12 @@ def test_small_cases_never_slower_than_ocqs(spec, continuity, mode):
 
 
 @needs_casadi
-@pytest.mark.parametrize("continuity", ["C1", "C2"])
+@pytest.mark.parametrize("continuity", ["C1"])
 @pytest.mark.parametrize("via", [[0.0, 1.0], [0.0, 1.0, 3.0]], ids=["rest-to-rest", "monotone"])
 def test_a_plan_at_the_lower_bound_is_kept_without_a_solve(monkeypatch, continuity, via):
-    """OCQS's plan of a monotone move is at the rigorous lower bound: it is optimal, the
-    transcription is not even solved, and OCQS's plan is answered."""
+    """OCQS's plan of a monotone move is at the rigorous (closed-form, C1) lower bound: it
+    is optimal, the transcription is not even solved, and OCQS's plan is answered. (The C2
+    bound is minimised numerically, so C2 plans are always solved: next test.)"""
     calls = []
     real = refine_mod.solve
     monkeypatch.setattr(refine_mod, "solve", lambda *a, **kw: calls.append(1) or real(*a, **kw))
@@ -331,16 +332,32 @@ def test_a_problem_over_the_size_cap_keeps_ocqs_without_a_solve(monkeypatch):
 
 
 @needs_casadi
-@pytest.mark.xfail(strict=True, reason="regression of 7a0b11b (position bounds pulled in by A h^2/8 between nodes): "
-                                       "a via-point on its bound now refines to 6.359 s, not faster than OCQS's "
-                                       "6.350 s; before, the refined 5.494 s plan was verified and kept")
 def test_a_via_point_on_its_position_bound_is_refined():
+    """A margin on the position bounds computed from OCQS's (long) steps once made this
+    refinement slower than OCQS; the bounds now hold at the nodes first, with the
+    via-point on its bound at rest and curving inward, a margin only if the pieces
+    bulge."""
     spec = dict(via=[0.0, 1.0, 0.0], upper=1.0)
     plain = planned(small_problem(spec, "C2", "constrained", False))
     p = planned(small_problem(spec, "C2", "constrained", True))
     assert_report_consistent(p, plain)
     assert p.refine.kept == "refined", p.refine.reason
     assert p.total_time < plain.total_time * 0.9  # 5.494 s against 6.350 s without the bound's margin
+
+
+@needs_casadi
+@pytest.mark.parametrize("via", [[0.0, 1.0], [0.0, 1.0, 3.0]], ids=["rest-to-rest", "monotone"])
+def test_a_c2_plan_at_its_bound_is_still_solved_and_never_worse(monkeypatch, via):
+    calls = []
+    real = refine_mod.solve
+    monkeypatch.setattr(refine_mod, "solve", lambda *a, **kw: calls.append(1) or real(*a, **kw))
+    spec = dict(via=via)
+    plain = planned(small_problem(spec, "C2", "constrained", False))
+    p = planned(small_problem(spec, "C2", "constrained", True))
+    assert calls, "a C2 plan is solved even at its (numerical) bound"
+    assert p.total_time <= plain.total_time
+    assert p.total_time >= p.lower_bound * (1 - 1e-6)
+    assert_report_consistent(p, plain)
 
 
 # ---- 4. the torque -----------------------------------------------------------------------------
@@ -473,10 +490,9 @@ def test_random_problems_refined_verified_and_never_slower_many(d):
 
 
 @needs_casadi
-@pytest.mark.xfail(strict=True, reason="planner.bounds.vaj_lower_bound minimises each stretch over an 11-point grid "
-                                       "of reversal accelerations, which overestimates the minimum: the C2 "
-                                       "'rigorous lower bound' is above this verified plan (10.817 s > 10.779 s)")
 def test_c2_lower_bound_is_below_a_verified_refined_plan():
+    """Found here: an 11-point grid of reversal accelerations put the bound at 10.817 s,
+    above this verified plan (10.779 s); the polished minimum is 10.751 s."""
     spec = dict(via=[0.0, 1.0, -1.0, 1.0], velocity=3.0, acceleration=4.0, jerk=0.6)
     p = planned(small_problem(spec, "C2", "constrained", True))
     assert p.refine.kept == "refined"
