@@ -12,6 +12,7 @@ are up to seven phases of constant jerk, i.e. cubic pieces.
 from __future__ import annotations
 
 import atexit
+from typing import NamedTuple
 
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
@@ -19,6 +20,7 @@ from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 from .errors import InfeasibleProblem
 
 MAX_PIECES = 7
+SMALL = 1e-2  # a move shorter than this (in position units) is solved scaled up to a unit move
 
 
 class NoConnection(InfeasibleProblem):
@@ -30,23 +32,38 @@ _OK = (Result.Working, Result.Finished)
 _IN = 1.0 - 1e-12
 
 
+class Profile(NamedTuple):
+    """A Ruckig profile in the caller's units: seven phases of constant jerk."""
+
+    duration: float
+    t: np.ndarray  # phase durations
+    j: np.ndarray  # phase jerks
+    p: np.ndarray  # states at the phase starts
+    v: np.ndarray
+    a: np.ndarray
+
+
 class _Solver:
     """One Ruckig instance and its buffers, reused for every call (1 DoF)."""
 
     def __init__(self):
         self.otg = Ruckig(1)
         self.inp = InputParameter(1)
-        self.traj = Trajectory(1)
 
-    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Trajectory:
+    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Profile:
         # Ruckig rejects a state on its limit by a rounding error; pull such states inside
         # by 1e-12 relative (far below the verifier's continuity tolerance).
         va, vb = (min(max(x, -V * _IN), V * _IN) for x in (va, vb))
         aa, ab = (min(max(x, -A * _IN), A * _IN) for x in (aa, ab))
+        # Ruckig's precision is absolute (about 1e-8 in position): solve from the origin,
+        # and a small move scaled up to a unit one. Scaling every position, velocity,
+        # acceleration, jerk and limit by the same s leaves the durations as they are.
+        d = abs(pb - pa)
+        s = 1.0 / d if 0.0 < d < SMALL else 1.0
         inp = self.inp
-        inp.current_position, inp.current_velocity, inp.current_acceleration = [pa], [va], [aa]
-        inp.target_position, inp.target_velocity, inp.target_acceleration = [pb], [vb], [ab]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V], [A], [J]
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * s], [aa * s]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * s], [ab * s]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * s], [A * s], [J * s]
         inp.minimum_duration = None if T is None else float(T)
         traj = Trajectory(1)
         try:
@@ -63,7 +80,9 @@ class _Solver:
             raise NoConnection(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
                                     f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
                                     f"({r})")
-        return traj
+        f = 1.0 / s
+        return Profile(float(traj.duration), np.array(prof.t[:7]), np.array(prof.j[:7]) * f,
+                       pa + np.array(prof.p[:7]) * f, np.array(prof.v[:7]) * f, np.array(prof.a[:7]) * f)
 
 
 _solver = _Solver()
@@ -77,16 +96,11 @@ def _release():
     _solver = None
 
 
-def _end_position(prof, pa, va, aa) -> float:
+def _end_position(prof: Profile, pa, va, aa) -> float:
     """End position of a profile integrated from the start state with its phase durations
-    and jerks (pre-profiles included)."""
+    and jerks."""
     p, v, a = pa, va, aa
-    phases = []
-    for br in (prof.brake, prof.accel):
-        if br.duration > 0:
-            phases += [(br.t[i], br.j[i]) for i in range(2)]
-    phases += list(zip(prof.t, prof.j))
-    for t, j in phases:
+    for t, j in zip(prof.t, prof.j):
         p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
     return p
 
@@ -101,11 +115,11 @@ def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
 def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     """The connection of duration >= T (exactly T unless T lies in a blocked interval):
     returns (durations (P,), coeffs (P, 4), duration)."""
-    traj = _solver.solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    prof = _solver.solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
     # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
     # shifted by the miss and solving again brings the miss down to rounding.
     aim = pb
-    miss = pb - _end_position(traj.profiles[0][0], pa, va, aa)
+    miss = pb - _end_position(prof, pa, va, aa)
     for _ in range(3):
         if abs(miss) <= 1e-13 * (1.0 + abs(pb)):
             break
@@ -113,18 +127,11 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
             again = _solver.solve(pa, va, aa, aim + miss, vb, ab, V, A, J, T if T > 0 else None)
         except NoConnection:
             break
-        miss2 = pb - _end_position(again.profiles[0][0], pa, va, aa)
-        if abs(miss2) >= abs(miss) or abs(again.duration - traj.duration) > 1e-9 * (1.0 + traj.duration):
+        miss2 = pb - _end_position(again, pa, va, aa)
+        if abs(miss2) >= abs(miss) or abs(again.duration - prof.duration) > 1e-9 * (1.0 + prof.duration):
             break
-        traj, aim, miss = again, aim + miss, miss2
-    prof = traj.profiles[0][0]
+        prof, aim, miss = again, aim + miss, miss2
     durs, cfs = [], []
-    for br in (prof.brake, prof.accel):  # pre-profiles (only when a state is outside the limits)
-        if br.duration > 0:
-            for i in range(2):
-                if br.t[i] > 0:
-                    durs.append(br.t[i])
-                    cfs.append([br.p[i], br.v[i], br.a[i] / 2.0, br.j[i] / 6.0])
     for i in range(7):
         if prof.t[i] > 0:
             durs.append(prof.t[i])
@@ -143,4 +150,4 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
         starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
         cfs[:, 0] += delta * starts / total
         cfs[:, 1] += delta / total
-    return durs, cfs, float(traj.duration)
+    return durs, cfs, prof.duration

@@ -499,9 +499,10 @@ def test_c2_lower_bound_is_below_a_verified_refined_plan():
     assert p.total_time >= p.lower_bound, (p.total_time, p.lower_bound)
 
 
-@pytest.mark.xfail(strict=True, reason="OCQS's C2 connections on a 1e-9 rad move: the plan it returns fails its own "
-                                       "verifier (a velocity jump of about 1e-6 rad/s), found by the property test")
 def test_c2_unconstrained_nano_move_plan_is_verified():
+    """Found by the property test: a 1e-9 rad connection missed its target by Ruckig's
+    absolute precision (~7e-9), and the linear correction over its 7 ms put a 1e-6 rad/s
+    velocity jump in the plan. Small moves are now solved scaled up to a unit move."""
     via = np.array([[1.4, 1.7], [-1.5, 0.6], [0.01, 1e-9], [0.0, 0.0], [1.8, 1.4]])
     lim = Limits(np.array([1.0, 2.0]), np.array([2.0, 2.0]), np.array([0.3, 1.0]), np.full(2, -10.0), np.full(2, 10.0))
     planned(Problem(via, lim, continuity="C2", mode="unconstrained"))
