@@ -214,6 +214,16 @@ def plan(problem: Problem) -> Plan:
         pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
         if best is None or timing.total_time < best[2].total_time:
             best = (pairs, stats, timing, conns)
+    if problem.continuity == "C1" and s.enabled:
+        # Stopping at every via-point is always a candidate of the search: the search changes one joint's
+        # pair at a time, so joints tied as the slowest can hold each other back (two joints
+        # moving 1 rad each: 3.79 s searched, 2.00 s stopping), and the answer is then never
+        # worse than stop-and-go. (C2's pair selection starts from the stop pairs already.
+        # Without the search the plan stays the report's construction: 22.86 s on its case,
+        # where stopping everywhere would take 16.19 s.)
+        p_s, t_s, c_s = _compensate(fitter, fitter.stops, problem.mode, None, problem.continuity)
+        if t_s.total_time < best[2].total_time:
+            best = (p_s, best[1], t_s, c_s)
     pairs, stats, timing, conns = best
     dyn_report = None
     if problem.dynamics:
