@@ -124,3 +124,13 @@ def puma_plans():
 def puma():
     """A fresh Problem of the report's case (constrained mode, search on)."""
     return puma_problem()
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """One headless Debian chromium (Playwright) for every browser test of the session."""
+    from browser import chromium
+
+    with chromium() as b:
+        yield b
+

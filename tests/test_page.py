@@ -11,7 +11,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from browser import ARTIFACTS, chromium, running_service, screenshot
+from browser import ARTIFACTS, running_service, screenshot
 
 from planner.schema import PUMA_EXAMPLE
 
@@ -21,12 +21,6 @@ def service():
     # The viewer on (for the link to it) but without the start-up example: nothing else plans.
     with running_service(viewer=True, example=False) as (base, health):
         yield base, health
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium() as b:
-        yield b
 
 
 @pytest.fixture

@@ -15,7 +15,7 @@ import time
 
 import httpx
 import pytest
-from browser import (ARTIFACTS, ROOT, VIEWPORT, changed_fraction, chromium, crop, free_port, link_colour_pixels,
+from browser import (ARTIFACTS, ROOT, VIEWPORT, changed_fraction, crop, free_port, link_colour_pixels,
                      running_service, screenshot, shows_the_arm, wait_for_the_arm, wait_for_viser)
 
 from planner.schema import PUMA_EXAMPLE
@@ -28,12 +28,6 @@ MIN_ARM_PIXELS = 150  # link-coloured pixels in any pose of the arm (thousands i
 def service():
     with running_service(viewer=True, example=True) as (base, health):
         yield base, health
-
-
-@pytest.fixture(scope="module")
-def browser():
-    with chromium() as b:
-        yield b
 
 
 @pytest.fixture(scope="module")
