@@ -12,6 +12,7 @@ are up to seven phases of constant jerk, i.e. cubic pieces.
 from __future__ import annotations
 
 import atexit
+import threading
 from typing import NamedTuple
 
 import numpy as np
@@ -85,15 +86,26 @@ class _Solver:
                        pa + np.array(prof.p[:7]) * f, np.array(prof.v[:7]) * f, np.array(prof.a[:7]) * f)
 
 
-_solver = _Solver()
+_local = threading.local()  # one Ruckig instance per thread: its buffers are reused per call
+_all: list = []  # every thread's solver, to release at exit
+
+
+def _solver() -> _Solver:
+    s = getattr(_local, "solver", None)
+    if s is None:
+        s = _local.solver = _Solver()
+        _all.append(s)
+    return s
 
 
 @atexit.register
 def _release():
     """Drop the Ruckig objects before the interpreter tears the extension down (nanobind
     reports objects still alive at exit as leaks)."""
-    global _solver
-    _solver = None
+    for s in _all:
+        s.otg = s.inp = None
+    _all.clear()
+    _local.__dict__.clear()
 
 
 def _end_position(prof: Profile, pa, va, aa) -> float:
@@ -107,7 +119,7 @@ def _end_position(prof: Profile, pa, va, aa) -> float:
 
 def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
     """Shortest duration of a jerk-limited connection."""
-    return float(_solver.solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
+    return float(_solver().solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
 
 
 
@@ -115,7 +127,7 @@ def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
 def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     """The connection of duration >= T (exactly T unless T lies in a blocked interval):
     returns (durations (P,), coeffs (P, 4), duration)."""
-    prof = _solver.solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    prof = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
     # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
     # shifted by the miss and solving again brings the miss down to rounding.
     aim = pb
@@ -124,7 +136,7 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
         if abs(miss) <= 1e-13 * (1.0 + abs(pb)):
             break
         try:
-            again = _solver.solve(pa, va, aa, aim + miss, vb, ab, V, A, J, T if T > 0 else None)
+            again = _solver().solve(pa, va, aa, aim + miss, vb, ab, V, A, J, T if T > 0 else None)
         except NoConnection:
             break
         miss2 = pb - _end_position(again, pa, va, aa)

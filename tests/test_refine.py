@@ -671,3 +671,26 @@ async def test_api_without_casadi_is_422_naming_refine(monkeypatch):
         assert any(tuple(e["loc"])[:2] == ("body", "refine") for e in detail), detail
     assert fine.status_code == 200, fine.text
     assert fine.json()["report"]["refine"] is None
+
+
+@needs_casadi
+def test_refinements_in_parallel_threads_do_not_crash_and_agree():
+    """Two threads in one casadi solver crashed the process (a segmentation fault); the
+    solves now take turns, and every thread gets the same plan."""
+    import threading
+
+    ref = planned(puma_case("C2"))
+    out, errors = [], []
+
+    def run():
+        try:
+            out.append(planned(puma_case("C2")).total_time)
+        except Exception as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run) for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert not errors and out == [ref.total_time] * 3
