@@ -185,3 +185,21 @@ def test_command_line_prints_the_refinement(tmp_path):
     assert out.returncode == 0, out.stderr
     line = next(x for x in out.stdout.splitlines() if x.startswith("refinement"))
     assert "13.992 s -> 13.15" in line and "checks       ok" in out.stdout
+
+
+def test_the_compiled_peak_time_is_the_vectorised_reference():
+    """planner.pairs' compiled kernel contracts every pair with its own copy of
+    planner.contraction.peak_time (section III.3); the two agree on random cubics,
+    flat ones (ties) and peaks at either end."""
+    from planner.contraction import peak_time
+    from planner.pairs import _peak_time
+
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=(500, 4))
+    c[:50, 2:] = 0.0  # constant velocity: every instant ties
+    c[50:100, 1:] = 0.0  # at rest throughout
+    h = rng.uniform(0.01, 3.0, 500)
+    for prefer_end in (True, False):
+        ref = peak_time(c, h, prefer_end)
+        got = np.array([_peak_time(c[i], h[i], prefer_end) for i in range(len(c))])
+        assert np.array_equal(got, ref)
