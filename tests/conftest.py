@@ -134,3 +134,27 @@ def browser():
     with chromium() as b:
         yield b
 
+
+def in_threads(fn, threads: int = 3, repeats: int = 1) -> list:
+    """fn() called ``repeats`` times in each of ``threads`` threads at once; the results,
+    or the first exception any call raised."""
+    import threading
+
+    out, errors = [], []
+
+    def run():
+        try:
+            for _ in range(repeats):
+                out.append(fn())
+        except Exception as exc:  # noqa: BLE001 - re-raised below
+            errors.append(exc)
+
+    ts = [threading.Thread(target=run) for _ in range(threads)]
+    for t in ts:
+        t.start()
+    for t in ts:
+        t.join()
+    if errors:
+        raise errors[0]
+    return out
+

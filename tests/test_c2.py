@@ -93,22 +93,9 @@ def test_c2_plans_in_parallel_threads_are_identical():
     """The server plans in several threads: every thread has its own Ruckig instance (one
     shared instance's input buffers could be overwritten between a thread's set-up and its
     solve)."""
-    import threading
+    from tests.conftest import in_threads
 
     via = np.deg2rad(PUMA_VIA_DEG)
     ref = plan(Problem(via, puma_limits(), continuity="C2"))
-    out, errors = [], []
-
-    def run():
-        try:
-            for _ in range(2):
-                out.append(plan(Problem(via, puma_limits(), continuity="C2")).total_time)
-        except Exception as exc:  # noqa: BLE001 - reported below
-            errors.append(exc)
-
-    threads = [threading.Thread(target=run) for _ in range(3)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not errors and out == [ref.total_time] * 6
+    out = in_threads(lambda: plan(Problem(via, puma_limits(), continuity="C2")).total_time, repeats=2)
+    assert out == [ref.total_time] * 6

@@ -677,20 +677,7 @@ async def test_api_without_casadi_is_422_naming_refine(monkeypatch):
 def test_refinements_in_parallel_threads_do_not_crash_and_agree():
     """Two threads in one casadi solver crashed the process (a segmentation fault); the
     solves now take turns, and every thread gets the same plan."""
-    import threading
+    from conftest import in_threads
 
     ref = planned(puma_case("C2"))
-    out, errors = [], []
-
-    def run():
-        try:
-            out.append(planned(puma_case("C2")).total_time)
-        except Exception as exc:  # noqa: BLE001 - reported below
-            errors.append(exc)
-
-    threads = [threading.Thread(target=run) for _ in range(3)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    assert not errors and out == [ref.total_time] * 3
+    assert in_threads(lambda: planned(puma_case("C2")).total_time) == [ref.total_time] * 3
