@@ -126,9 +126,12 @@ def puma():
     return puma_problem()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
-    """One headless Debian chromium (Playwright) for every browser test of the session."""
+    """A headless Debian chromium (Playwright) for the browser tests of one module. Not for
+    the session: Playwright's sync API keeps an event loop running in the main thread while
+    it lives, and the asyncio tests of later modules (test_server, test_viewer) cannot run
+    their own then (a clean-clone CI run showed it)."""
     from browser import chromium
 
     with chromium() as b:
