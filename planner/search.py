@@ -92,6 +92,9 @@ class Fitter:
         return pairs.duration.sum(axis=0) + self.connection_times(pairs, cols).sum(axis=0)
 
 
+TIEBREAK = True
+
+
 def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
             live, rows):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
@@ -122,7 +125,7 @@ def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C:
     cand6[:, :, (C - 1) * N:] = fitter.stop6[:, rows]
     choice, improvable = _accept_kernel(cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end, cand6,
                                         where, np.asarray(rows, np.int64), C, active, live, fitter.vlim,
-                                        fitter.alim, mode != "unconstrained")
+                                        fitter.alim, mode != "unconstrained", TIEBREAK)
     k, j = np.nonzero(choice >= 0)
     if k.size == 0:
         return cur, choice, improvable
@@ -259,7 +262,7 @@ def _others_max(st, k, j, N):
 
 
 @njit(cache=True)
-def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained):
+def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained, tiebreak):
     """The decisions of :func:`_accept` (one connection at a time, compiled).
 
     ``dA, dB, ps, vs, pe, ve`` (n, N): durations and end states of the kept pairs, updated
@@ -278,6 +281,7 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
     improvable = np.zeros((n, N), np.bool_)
     Ck = C + 1
     lk = np.empty((n, Ck, N))
+    own = np.zeros((n, Ck, N))  # the joint's own time of the two stretches (the tie-break)
     st = np.empty((max(n - 1, 1), N))
     bef = np.empty((n, N))
     aft = np.empty((n, N))
@@ -342,36 +346,47 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
                                 tp = next_feasible1(max(prev_o, fp + kin) - fp, pe[kp, j], ve[kp, j], cps, cvs,
                                                     V[j], A[j], kin)
                                 total = max(prev_o, fp + tp)
+                                own[k, c, j] = fp + kin
                             if k < n - 1:
                                 kout = min_time1(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
                                 fn = kaft + bef[kn, j]
                                 tn = next_feasible1(max(next_o, fn + kout) - fn, cpe, cve, ps[kn, j], vs[kn, j],
                                                     V[j], A[j], kout)
                                 total = total + max(next_o, fn + tn)
+                                own[k, c, j] += fn + kout
                         lk[k, c, j] = total
             # decide (after all pairs of this parity are judged with the same neighbours)
             for k in rows:
                 if k % 2 != parity or judged[k] != npass:
                     continue
-                bj, bgain, bbest = -1, -np.inf, 0
+                bj, bgain, bown, bbest = -1, -np.inf, -np.inf, 0
                 for j in range(N):
                     if not (active[j] and live[k, j]):
                         continue
                     lc = lk[k, C, j]
+                    tie = 1e-12 * (1.0 + lc)
                     best, lbest = 0, lk[k, 0, j]
                     for c in range(1, C):
-                        if lk[k, c, j] < lbest:
+                        if lk[k, c, j] < lbest - tie or (constrained and tiebreak and lk[k, c, j] <= lbest + tie
+                                                         and own[k, c, j] < own[k, best, j]):
                             best, lbest = c, lk[k, c, j]
-                    better = lbest < lc - 1e-12 * (1.0 + lc)
-                    if better:
+                    better = lbest < lc - tie
+                    # Constrained: a candidate that keeps the synchronised time and shortens
+                    # the joint's own stretches is taken too, so that joints tied as the
+                    # slowest can improve one after the other (otherwise neither can).
+                    even = constrained and tiebreak and not better and lbest <= lc + tie and \
+                        own[k, best, j] < own[k, C, j] - 1e-9 * (1.0 + own[k, C, j])
+                    if better or even:
                         improvable[k, j] = True
                         if not constrained:
                             _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, j, best, N)
                             changed_in[k] = npass
                             choice[k, j] = best
                             any_better = True
-                        elif lc - lbest > bgain:
-                            bj, bgain, bbest = j, lc - lbest, best
+                        else:
+                            g, go = (lc - lbest, 0.0) if better else (0.0, own[k, C, j] - own[k, best, j])
+                            if g > bgain or (g == bgain and go > bown):
+                                bj, bgain, bown, bbest = j, g, go, best
                 if constrained and bj >= 0:
                     _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, bj, bbest, N)
                     changed_in[k] = npass

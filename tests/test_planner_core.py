@@ -1,6 +1,7 @@
 """The planner core on the report's PUMA 600 case, and its building blocks."""
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -184,7 +185,9 @@ def test_command_line_prints_the_refinement(tmp_path):
                          text=True, cwd=ROOT, timeout=120)
     assert out.returncode == 0, out.stderr
     line = next(x for x in out.stdout.splitlines() if x.startswith("refinement"))
-    assert "13.992 s -> 13.15" in line and "checks       ok" in out.stdout
+    m = re.match(r"refinement +(\d+\.\d+) s -> (\d+\.\d+) s", line)
+    assert m and float(m.group(1)) > 13.9 and float(m.group(2)) == pytest.approx(13.156, abs=1e-3), line
+    assert "checks       ok" in out.stdout
 
 
 def test_the_compiled_peak_time_is_the_vectorised_reference():

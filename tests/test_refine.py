@@ -46,7 +46,7 @@ needs_casadi = pytest.mark.skipif(not refine_mod.available(), reason="the option
 # The reference optimum of a general NLP on the report's case (s), constrained mode.
 REFERENCE = {"C1": 13.151, "C2": 16.032}
 # Measured OCQS totals of the report's case without refinement (s): the refinement's start.
-OCQS_TOTAL = {("C1", "constrained"): 13.992, ("C2", "constrained"): 21.260,
+OCQS_TOTAL = {("C1", "constrained"): 13.921, ("C2", "constrained"): 21.511,
               ("C1", "unconstrained"): 11.442, ("C2", "unconstrained"): 18.337}
 # The report's torque limits (N m), PUMA 600 joints 1-6.
 PUMA_TORQUE = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
