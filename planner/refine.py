@@ -168,8 +168,9 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     inf = 1e20
     lo = [np.ravel(T_min, order="F")]  # (S,) or (S, N), as the T block is laid out
     hi = [np.full(lay.nT, inf)]
-    pl = np.where(np.isfinite(lower), lower, -inf) * np.ones((K + 1, N))
-    pu = np.where(np.isfinite(upper), upper, inf) * np.ones((K + 1, N))
+    lower, upper = np.where(np.isfinite(lower), lower, -inf), np.where(np.isfinite(upper), upper, inf)
+    pl = lower * np.ones((K + 1, N))
+    pu = upper * np.ones((K + 1, N))
     bulge = A[None, :] * np.asarray(h_est, float) ** 2 / 8.0
     bulge = np.maximum(np.concatenate([bulge, bulge[-1:]]), np.concatenate([bulge[:1], bulge]))
     pl, pu = pl + bulge, pu - bulge
@@ -183,8 +184,8 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     # of both adjacent steps) points away from the bound.
     on_hi = np.zeros((K + 1, N), bool)
     on_lo = np.zeros((K + 1, N), bool)
-    on_hi[nodes] = via >= np.where(np.isfinite(upper), upper, inf)[None, :]
-    on_lo[nodes] = via <= np.where(np.isfinite(lower), lower, -inf)[None, :]
+    on_hi[nodes] = via >= upper[None, :]
+    on_lo[nodes] = via <= lower[None, :]
     vb[on_hi | on_lo] = 0.0
     lo += [pl.T.ravel(), (-vb).T.ravel()]
     hi += [pu.T.ravel(), vb.T.ravel()]
@@ -222,7 +223,7 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
             vt = traj.via_times[j]
             t = np.concatenate([np.linspace(vt[k], vt[k + 1], M + 1)[:-1] for k in range(S)] + [[vt[-1]]])
             for arr, order in ((P, 0), (Vv, 1), (Aa, 2)):
-                arr[:, j] = _eval(traj, j, t, order)
+                arr[:, j] = traj.evaluate(t, order)[:, j]
         else:
             for k in range(S):
                 s = np.linspace(0.0, 1.0, M + 1)[:-1]
@@ -244,15 +245,6 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
     elif c2:
         Aa[[0, -1]] = 0.0  # straight lines: at rest, no acceleration, at both ends
     return lay.pack(T0, P, Vv, Aa, U)
-
-
-def _eval(traj: Trajectory, j: int, t, order: int):
-    from . import poly
-
-    b, c = traj.breaks[j], traj.coeffs[j]
-    idx = np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(c) - 1)
-    f = (poly.value, poly.velocity, poly.acceleration)[order]
-    return f(c[idx], np.asarray(t) - b[idx])
 
 
 def _exact_controls(u0, h, via_j, c2):
@@ -411,7 +403,6 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
 
 
 TORQUE_ROUNDS = 10
-MARGIN = 1e-3  # as planner.dynamic_scaling: factors raised so that torque between samples holds
 
 
 def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0):
@@ -483,6 +474,7 @@ def _leaves_bounds(traj: Trajectory, lim) -> bool:
 
 
 def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineReport) -> Trajectory:
+    from .dynamic_scaling import MARGIN
     from .dynamics import required_scale
 
     via = args[0]

@@ -92,9 +92,6 @@ class Fitter:
         return pairs.duration.sum(axis=0) + self.connection_times(pairs, cols).sum(axis=0)
 
 
-TIEBREAK = True
-
-
 def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
             live, rows):
     """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
@@ -125,7 +122,7 @@ def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C:
     cand6[:, :, (C - 1) * N:] = fitter.stop6[:, rows]
     choice, improvable = _accept_kernel(cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end, cand6,
                                         where, np.asarray(rows, np.int64), C, active, live, fitter.vlim,
-                                        fitter.alim, mode != "unconstrained", TIEBREAK)
+                                        fitter.alim, mode != "unconstrained")
     k, j = np.nonzero(choice >= 0)
     if k.size == 0:
         return cur, choice, improvable
@@ -262,7 +259,7 @@ def _others_max(st, k, j, N):
 
 
 @njit(cache=True)
-def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained, tiebreak):
+def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained):
     """The decisions of :func:`_accept` (one connection at a time, compiled).
 
     ``dA, dB, ps, vs, pe, ve`` (n, N): durations and end states of the kept pairs, updated
@@ -367,14 +364,14 @@ def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V
                     tie = 1e-12 * (1.0 + lc)
                     best, lbest = 0, lk[k, 0, j]
                     for c in range(1, C):
-                        if lk[k, c, j] < lbest - tie or (constrained and tiebreak and lk[k, c, j] <= lbest + tie
+                        if lk[k, c, j] < lbest - tie or (constrained and lk[k, c, j] <= lbest + tie
                                                          and own[k, c, j] < own[k, best, j]):
                             best, lbest = c, lk[k, c, j]
                     better = lbest < lc - tie
                     # Constrained: a candidate that keeps the synchronised time and shortens
                     # the joint's own stretches is taken too, so that joints tied as the
                     # slowest can improve one after the other (otherwise neither can).
-                    even = constrained and tiebreak and not better and lbest <= lc + tie and \
+                    even = constrained and not better and lbest <= lc + tie and \
                         own[k, best, j] < own[k, C, j] - 1e-9 * (1.0 + own[k, C, j])
                     if better or even:
                         improvable[k, j] = True

@@ -626,14 +626,14 @@ def test_joint_resting_over_several_stretches_has_no_piece_of_negative_duration(
     assert all((np.diff(b) >= 0).all() for b in p.trajectory.breaks)
 
 
-@pytest.mark.parametrize("via", [[[0.0, 1.0], [1.0, 0.0]], [[0.0, 1.0], [1.0, 2.0]], [[0.0, 1.0, 0.0], [1.0, 0.0, 1.0]]])
+@pytest.mark.parametrize("via", [[[0.0, 1.0], [1.0, 0.0]], [[0.0, 1.0], [1.0, 2.0]], [[0.0, 1.0], [1.0, 0.0], [0.0, 1.0]]])
 def test_joints_tied_as_the_slowest_reach_stop_and_go(via):
     """Two joints with the same move and limits: the search changes one joint's pair at a
     time, which never lowers the synchronised time while the other is as slow (it stopped
     at 3.79 s for a 1 rad move); stopping at every via-point, 2 s per stretch here, is
     always a candidate now."""
     lim = Limits(np.ones(2), np.ones(2), np.ones(2), np.full(2, -5.0), np.full(2, 5.0))
-    p = plan(Problem(np.array(via, float).T if len(via[0]) == 3 else np.array(via, float), lim))
+    p = plan(Problem(np.array(via, float), lim))
     assert_verified(p)
     n = p.problem.n
     assert p.total_time <= 2.0 * (n - 1) * (1 + 1e-12)
