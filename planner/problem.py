@@ -117,11 +117,10 @@ class Problem:
             if not (np.isfinite(self.torque_rate) and self.torque_rate > 0):
                 raise InvalidProblem("must be positive", field="torque_rate")
         if self.refine:
-            from .refine import available
+            from .refine import MISSING, available
 
             if not available():
-                raise InvalidProblem("refinement needs the optional 'refine' extra (casadi with IPOPT): "
-                                     "pip install 'ocqs[refine]'", field="refine")
+                raise InvalidProblem(MISSING, field="refine")
         if self.joint_names is None:
             self.joint_names = [f"joint{j + 1}" for j in range(N)]
         elif len(self.joint_names) != N:

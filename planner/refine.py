@@ -61,6 +61,9 @@ class RefineReport:
         return dict(vars(self))
 
 
+MISSING = "refinement needs the optional 'refine' extra (casadi with IPOPT): pip install 'ocqs[refine]'"
+
+
 def available() -> bool:
     try:
         import casadi  # noqa: F401
@@ -73,8 +76,7 @@ def _casadi():
     try:
         import casadi
     except ImportError:
-        raise InvalidProblem("refinement needs the optional 'refine' extra (casadi with IPOPT): "
-                             "pip install 'ocqs[refine]'", field="refine") from None
+        raise InvalidProblem(MISSING, field="refine") from None
     return casadi
 
 
