@@ -366,7 +366,6 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     ``margin`` scales the step durations of the start (of ``x0`` when given) for which the
     position bounds are pulled in between nodes (0: the bounds hold at the nodes only).
     """
-    ca = _casadi()
     via = np.asarray(via, float)
     n, N = via.shape
     S, c2, shared = n - 1, continuity == "C2", mode == "constrained"

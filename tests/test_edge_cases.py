@@ -19,7 +19,7 @@ from planner.problem import Limits, Problem, SearchOptions
 from planner.verify import verify
 
 from conftest import (PUMA_ACCELERATION_DEG, PUMA_VELOCITY_DEG, PUMA_VIA_DEG, assert_verified, limits,
-                      plan_verified, problem, puma_limits, puma_problem)
+                      plan_verified, problem, puma_limits)
 
 MODES = ("constrained", "unconstrained")
 

@@ -39,7 +39,7 @@ from planner.refine import RefineReport, dilate, solve
 from planner.schema import PUMA_EXAMPLE, PlanRequest, RefineModel, plan_request
 from planner.verify import verify
 
-from conftest import PUMA_VIA_DEG, assert_verified, limits, plan_verified as planned, puma_limits
+from conftest import PUMA_VIA_DEG, assert_verified, limits, plan_verified as planned, puma_limits, puma_problem
 
 needs_casadi = pytest.mark.skipif(not refine_mod.available(), reason="the optional 'refine' extra (casadi) is missing")
 
@@ -54,7 +54,7 @@ SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 
 def puma_case(continuity="C1", mode="constrained", refine=True, **kw) -> Problem:
-    return Problem(np.deg2rad(PUMA_VIA_DEG), puma_limits(), continuity=continuity, mode=mode, refine=refine, **kw)
+    return puma_problem(mode, continuity=continuity, refine=refine, **kw)
 
 
 @pytest.fixture(scope="module")
