@@ -107,11 +107,20 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
     h = np.asarray(h, float)
     loA, hiB, K1, K2, K3 = _contract(pc, h, rows, n, lim[0], lim[1], lim[2], need)
     Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))
+    Kf = np.where(Kf > K_MOVING, Kf, 0.0)
     Ks = np.where(Kf > 0.0, Kf, 1.0)
     powers = Ks[..., None] ** np.arange(4)
     stop_via = np.zeros((0, K)) if via is None else np.asarray(via, float)
     out = _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], stop_via, via is not None, need)
     return PairSet(*out[:12]), out[12]
+
+
+# A pair whose scale factor K (eq. 17) is below this moves by less than 1e-12 of every
+# limit: it is taken as not moving (a zero-length pair at rest on its via-point). Far along
+# a long program the spline's response to a joint's one move decays geometrically to 1e-300
+# and below, and scaling such a pair by K^3 underflowed to a division by zero. The pair at
+# rest is always feasible: its connections carry whatever motion there is.
+K_MOVING = 1e-12
 
 
 @njit(cache=True, inline="always")
@@ -234,18 +243,25 @@ def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace,
             cA, cB = pc[i, 0, j], pc[i, 1, j]
             lo, hi, Kij, s = loA[i, j], hiB[i, j], Kf[i, j], Ks[i, j]
             moving = Kij > 0.0
-            rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
-            for q in range(4):
-                kA[i, j, q] = rb[q] / powers[i, j, q]
-                kB[i, j, q] = cB[q] / powers[i, j, q]
-            dA[i, j] = Kij * (hA - lo) if moving else 0.0
-            dB[i, j] = Kij * hi if moving else 0.0
-            p_start[i, j], p_end[i, j] = _value(cA, lo), _value(cB, hi)
-            v_start[i, j] = _velocity(cA, lo) / s if moving else 0.0
-            v_end[i, j] = _velocity(cB, hi) / s if moving else 0.0
-            amin, amax = _position_range(cA, lo, hA)
-            bmin, bmax = _position_range(cB, 0.0, hi)
-            pmin[i, j], pmax[i, j] = min(amin, bmin), max(amax, bmax)
+            if moving:
+                rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
+                for q in range(4):
+                    kA[i, j, q] = rb[q] / powers[i, j, q]
+                    kB[i, j, q] = cB[q] / powers[i, j, q]
+                dA[i, j] = Kij * (hA - lo)
+                dB[i, j] = Kij * hi
+                p_start[i, j], p_end[i, j] = _value(cA, lo), _value(cB, hi)
+                v_start[i, j] = _velocity(cA, lo) / s
+                v_end[i, j] = _velocity(cB, hi) / s
+                amin, amax = _position_range(cA, lo, hA)
+                bmin, bmax = _position_range(cB, 0.0, hi)
+                pmin[i, j], pmax[i, j] = min(amin, bmin), max(amax, bmax)
+            else:  # at rest on the via-point: knot 0 (first pair), m-1 (last) or 3k+1
+                p = cA[0] if k == 0 else (_value(cB, h[3 * k + 1]) if k == n - 1 else cB[0])
+                for q in range(4):
+                    kA[i, j, q] = kB[i, j, q] = 0.0
+                kA[i, j, 0] = kB[i, j, 0] = p
+                p_start[i, j] = p_end[i, j] = pmin[i, j] = pmax[i, j] = p
             va, vb = int(dA[i, j] <= 0.0), int(dB[i, j] <= 0.0)
             vanished[i, j] = vb if k == 0 else (va if k == n - 1 else va + vb)
             finite = np.isfinite(dA[i, j]) and np.isfinite(dB[i, j])
