@@ -61,16 +61,46 @@ class _Solver:
         # acceleration, jerk and limit by the same s leaves the durations as they are.
         d = abs(pb - pa)
         s = 1.0 / d if 0.0 < d < SMALL else 1.0
+        # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
+        # Python enum does not even name): a long connection is solved in a faster time
+        # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
+        # and jerks by sigma^3 in that frame, and the profile maps back exactly.
+        est = max(_estimate(d, va, vb, V, A), T or 0.0)
+        sigma = max(1.0, est / LONG)
+        for _ in range(4):
+            try:
+                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma)
+            except _TooLong:
+                sigma *= 100.0
+            except _Numerical as exc:
+                # Ruckig's synchronisation step fails now and then at a fixed duration far
+                # above the shortest (a rest-to-rest move of 1e-4 in 0.0235 s under J = 1e5):
+                # the same problem in time frames where it lasts about one unit is solved.
+                for frame in (est, 10.0 * est, 0.1 * est):
+                    try:
+                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame)
+                    except (_Numerical, _TooLong):
+                        continue
+                raise NoConnection(str(exc)) from None
+        raise NoConnection(f"no jerk-limited connection: Ruckig cannot represent a profile of "
+                           f"{est:.3g} s even in a time frame {sigma:.3g} x faster")
+
+    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma) -> Profile:
         inp = self.inp
-        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * s], [aa * s]
-        inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * s], [ab * s]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * s], [A * s], [J * s]
-        inp.minimum_duration = None if T is None else float(T)
+        sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * sv], [aa * sa]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
+        inp.minimum_duration = None if T is None else float(T) / sigma
         traj = Trajectory(1)
         try:
             r = self.otg.calculate(inp, traj)
         except RuckigError as exc:
-            raise NoConnection(f"no jerk-limited connection: {exc}".strip()) from None
+            raise _Numerical(f"no jerk-limited connection: {exc}".strip()) from None
+        except ValueError as exc:  # a Result code the Python enum lacks: -101 is the duration cap
+            if "-101" in str(exc):
+                raise _TooLong from None
+            raise _Numerical(f"no jerk-limited connection: Ruckig: {exc}") from None
         prof = traj.profiles[0][0]
         if r in _OK and (prof.brake.duration > 0 or prof.accel.duration > 0):
             # Ruckig had to brake first: the start (or target) state drives the velocity
@@ -78,12 +108,29 @@ class _Solver:
             raise NoConnection(f"no jerk-limited connection from (v={va:.6g}, a={aa:.6g}) to (v={vb:.6g}, "
                                f"a={ab:.6g}) within V={V:.6g} under J={J:.6g}")
         if r not in _OK:
-            raise NoConnection(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
-                                    f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
-                                    f"({r})")
+            raise _Numerical(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
+                               f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
+                               f"({r})")
         f = 1.0 / s
-        return Profile(float(traj.duration), np.array(prof.t[:7]), np.array(prof.j[:7]) * f,
-                       pa + np.array(prof.p[:7]) * f, np.array(prof.v[:7]) * f, np.array(prof.a[:7]) * f)
+        return Profile(float(traj.duration) * sigma, np.array(prof.t[:7]) * sigma,
+                       np.array(prof.j[:7]) * (f / sigma ** 3), pa + np.array(prof.p[:7]) * f,
+                       np.array(prof.v[:7]) * (f / sigma), np.array(prof.a[:7]) * (f / sigma ** 2))
+
+
+class _TooLong(Exception):
+    """Ruckig's Result -101: the profile is longer than it computes."""
+
+
+class _Numerical(Exception):
+    """Ruckig failed to compute a profile that exists (or that may exist)."""
+
+
+LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
+
+
+def _estimate(d, va, vb, V, A) -> float:
+    """A rough duration of a connection (coasting at V plus braking from the end speeds)."""
+    return d / V + (abs(va) + abs(vb)) / A + 2.0 * V / A
 
 
 _local = threading.local()  # one Ruckig instance per thread: its buffers are reused per call
@@ -127,7 +174,18 @@ def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
 def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     """The connection of duration >= T (exactly T unless T lies in a blocked interval):
     returns (durations (P,), coeffs (P, 4), duration)."""
-    prof = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    try:
+        prof = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+    except NoConnection:
+        if not (T > 0 and va == vb == aa == ab == 0.0):
+            raise
+        # A rest-to-rest move always exists: the shortest one slowed down to T (t -> c t
+        # divides v, a, j by c, c^2, c^3 and keeps the boundary states at rest).
+        fast = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None)
+        c = T / fast.duration if fast.duration > 0 else 1.0
+        if c < 1.0:
+            raise
+        prof = Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
     # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
     # shifted by the miss and solving again brings the miss down to rounding.
     aim = pb
