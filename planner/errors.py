@@ -27,3 +27,9 @@ class InfeasibleProblem(PlannerError):
         super().__init__(message)
         self.joint = joint
         self.via_point = via_point
+
+
+class InternalError(PlannerError):
+    """An exception escaped the planner: a bug (please report it with the request). The
+    service answers it as a 422 with this message, never a 500; the original exception is
+    chained as ``__cause__`` and logged."""

@@ -11,9 +11,10 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from functools import lru_cache
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,16 +23,19 @@ from .compensation import ConnectionTable, Timing, build_connections, out_of_bou
 from .compensation_c2 import build_connections_c2, synchronise_c2
 from .connection_c2 import NoConnection
 from .dynamic_scaling import DynamicsReport, torque_scaling
-from .errors import InfeasibleProblem, InvalidProblem
+from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
 from .problem import Problem
 from .refine import RefineReport
+from .resolution import representable, stop_and_go_time
 from .scaling import scale_factor
 from .search import Fitter, SearchStats, run_search
 from .search_c2 import FLYING, flying_pairs, select_pairs_c2
 from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
 from .verify import Verification, verify
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -186,8 +190,50 @@ def check_holdable(model, data, via, tau_lim, names):
 
 
 def plan(problem: Problem) -> Plan:
+    """Plan ``problem``: OCQS, on request its refinement, the verification and the bounds.
+
+    The planner works with limits lowered where the user's could not be represented by
+    pieces between absolute break times (planner.resolution: only at extreme ratios such as
+    A T / V of 1e8); the verification and the lower bound use the user's limits. When the
+    plan comes out longer than the time those limits were set for, it is planned again."""
+    try:
+        return _plan_within_resolution(problem)
+    except PlannerError:
+        raise
+    except Exception as exc:  # a bug: named, logged and answered as an error of the planner
+        log.exception("planning failed")
+        raise InternalError(f"the planner failed on this request ({type(exc).__name__}: {exc}); this is a bug, "
+                            f"please report it with the request") from exc
+
+
+def _plan_within_resolution(problem: Problem) -> Plan:
     t_start = time.perf_counter()
     lim = problem.limits
+    R = np.ptp(problem.via_points, axis=0)
+    T_for = 2.0 * stop_and_go_time(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
+    used = None
+    for _ in range(3):
+        V2, A2, J2 = representable(lim.velocity, lim.acceleration, lim.jerk, R, T_for)
+        if used is not None and all(np.array_equal(a, b) for a, b in zip(used, (V2, A2, J2))):
+            break
+        used = (V2, A2, J2)
+        work = problem
+        if not (np.array_equal(V2, lim.velocity) and np.array_equal(A2, lim.acceleration)
+                and np.array_equal(J2, lim.jerk)):
+            work = replace(problem, limits=replace(lim, velocity=V2, acceleration=A2, jerk=J2))
+        result = _plan(problem, work, t_start)
+        if result.total_time <= T_for:
+            break
+        T_for = 2.0 * result.total_time
+    return result
+
+
+def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
+    """One planning run with the planner's limits of ``work``; verified against ``problem``."""
+    user = problem
+    problem = work
+    lim = problem.limits
+    notes: list[str] = []
     V, A, J = lim.velocity, lim.acceleration, lim.jerk
     via, index, keep = _merge_repeated(problem.via_points)
     if len(via) < 2:
@@ -205,16 +251,30 @@ def plan(problem: Problem) -> Plan:
     # the two keeps unconstrained mode never slower than constrained mode.
     modes = [problem.mode] + (["constrained"] if problem.mode == "unconstrained" and s.enabled else [])
     best = None
+    failure = None
     for search_mode in modes:
-        pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
-        if problem.continuity == "C2":
-            first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
-            flying = [flying_pairs(via, V, f) for f in FLYING]
-            pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode, extra=flying)
-        pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
+        try:
+            pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
+            if problem.continuity == "C2":
+                first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
+                flying = [flying_pairs(via, V, f) for f in FLYING]
+                pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode, extra=flying)
+            pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
+        except InfeasibleProblem as exc:
+            # A kinematic problem is never refused: stopping at every via-point solves it
+            # (below). With the dynamics an infeasible torque is the answer.
+            if problem.dynamics:
+                raise
+            failure = exc
+            continue
         if best is None or timing.total_time < best[2].total_time:
             best = (pairs, stats, timing, conns)
-    if problem.continuity == "C1" and s.enabled:
+    if best is None:  # every construction failed: stop at every via-point
+        z = np.zeros(problem.N)
+        p_s, t_s, c_s = _compensate(fitter, fitter.stops, problem.mode, None, problem.continuity)
+        best = (p_s, SearchStats(z.astype(int), z.astype(int), z, z), t_s, c_s)
+        notes.append(f"stopped at every via-point: the OCQS construction failed ({failure})")
+    elif problem.continuity == "C1" and s.enabled:
         # Stopping at every via-point is always a candidate of the search: the search changes one joint's
         # pair at a time, so joints tied as the slowest can hold each other back (two joints
         # moving 1 rad each: 3.79 s searched, 2.00 s stopping), and the answer is then never
@@ -239,9 +299,11 @@ def plan(problem: Problem) -> Plan:
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
-    lb_joint = va_lower_bound(problem.via_points, V, A)
+    # The bounds take the user's limits (the planner's are never above them).
+    U = user.limits
+    lb_joint = va_lower_bound(problem.via_points, U.velocity, U.acceleration)
     if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
-        lb_joint = vaj_lower_bound(problem.via_points, V, A, J)
+        lb_joint = vaj_lower_bound(problem.via_points, U.velocity, U.acceleration, U.jerk)
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
         from .refine import refine_plan
@@ -249,10 +311,10 @@ def plan(problem: Problem) -> Plan:
         traj, refined = refine_plan(problem, via, keep, index, traj,
                                     problem_dynamics(problem) if problem.dynamics else None,
                                     lower_bound=float(lb_joint.max()))
-    check = verify(traj, problem)
+    check = verify(traj, user)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(problem, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, dynamics=dyn_report,
+    return Plan(user, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, notes, dynamics=dyn_report,
                 refine=refined)
 
 

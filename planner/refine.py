@@ -305,7 +305,10 @@ def _trajectory(D, U, via, M, c2, names) -> Trajectory:
     breaks, coeffs, kinds, vts = [], [], [], []
     for j in range(N):
         h = np.repeat(D[:, j] / M, M)
-        u = _exact_controls(U[:, j].copy(), h, via[:, j], c2)
+        if np.ptp(via[:, j]) == 0.0:  # a joint that never moves holds still exactly, not to the solver's 1e-17
+            u = np.zeros(len(h))
+        else:
+            u = _exact_controls(U[:, j].copy(), h, via[:, j], c2)
         vt = np.concatenate([[0.0], np.cumsum(D[:, j])])
         b = np.concatenate([vt[k] + np.arange(M) * D[k, j] / M for k in range(S)] + [[vt[-1]]])
         breaks.append(b)
