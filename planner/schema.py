@@ -12,14 +12,18 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationInfo, field_validator, model_validator
 
 from .errors import InvalidProblem
 from .problem import Limits, Problem, SearchOptions
 from .robots import get_robot, robot_names
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+# Numbers are strict: a string ("0.1") or a boolean where a number belongs is a bug of the
+# caller's and a 422 naming the field, never coerced (integers are numbers and accepted).
+Finite = Annotated[float, Strict(), Field(allow_inf_nan=False)]
+Positive = Annotated[float, Strict(), Field(gt=0, allow_inf_nan=False)]
+Flag = Annotated[bool, Strict()]
+THETA_DIV_DEG = 10.0  # the report's first search step (section III.6), whatever the request's units
 
 PUMA_EXAMPLE = {
     "robot": "puma600",
@@ -61,8 +65,9 @@ class LimitsModel(BaseModel):
 
 class SearchModel(BaseModel):
     model_config = ConfigDict(extra="forbid")
-    enabled: bool = True
-    theta_div: Positive = Field(10.0, description="first search step, in the request's units (deg or rad)")
+    enabled: Flag = True
+    theta_div: Positive | None = Field(None, description="first search step, in the request's units (deg or "
+                                                          "rad); default 10 degrees whatever the units")
     tol: Positive = Field(0.01, description="stop once a phase improves the time by less than this (s)")
 
 
@@ -78,12 +83,12 @@ class PlanRequest(BaseModel):
     limits: LimitsModel
     mode: Literal["constrained", "unconstrained"] = "constrained"
     continuity: Literal["C1", "C2"] = "C1"
-    refine: bool = Field(False, description="improve the OCQS plan towards the time-optimal one under the same "
+    refine: Flag = Field(False, description="improve the OCQS plan towards the time-optimal one under the same "
                                              "limits and continuity (an IPOPT transcription; slower)")
     search: SearchModel = Field(default_factory=SearchModel)
-    dynamics: bool = Field(True, description="torque check and dynamic scaling with the robot's model (section III.7)")
-    payload: bool = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
-    sample_rate: Annotated[float, Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
+    dynamics: Flag = Field(True, description="torque check and dynamic scaling with the robot's model (section III.7)")
+    payload: Flag = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
+    sample_rate: Annotated[float, Strict(), Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
 
     @field_validator("robot")
     @classmethod
@@ -179,7 +184,8 @@ class PlanRequest(BaseModel):
             intervals=None if self.intervals is None else np.asarray(self.intervals, float),
             mode=self.mode,
             continuity=self.continuity,
-            search=SearchOptions(self.search.enabled, self.search.theta_div * f, self.search.tol),
+            search=SearchOptions(self.search.enabled, math.radians(THETA_DIV_DEG) if self.search.theta_div is None
+                                 else self.search.theta_div * f, self.search.tol),
             joint_names=list(info.joint_names),
             robot=self.robot,
             dynamics=self.dynamics,
