@@ -26,6 +26,7 @@ from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
+from .normalise import Scales
 from .problem import Problem
 from .refine import RefineReport
 from .resolution import representable, stop_and_go_time
@@ -197,7 +198,14 @@ def plan(problem: Problem) -> Plan:
     A T / V of 1e8); the verification and the lower bound use the user's limits. When the
     plan comes out longer than the time those limits were set for, it is planned again."""
     try:
-        return _plan_within_resolution(problem)
+        t_start = time.perf_counter()
+        lim = problem.limits
+        estimate = stop_and_go_time(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
+        scales = Scales.of(problem, estimate)
+        if scales.identity:
+            return _plan_within_resolution(problem, t_start)
+        return _in_original_units(_plan_within_resolution(scales.problem(problem), t_start), scales, problem,
+                                  t_start)
     except PlannerError:
         raise
     except Exception as exc:  # a bug: named, logged and answered as an error of the planner
@@ -206,8 +214,34 @@ def plan(problem: Problem) -> Plan:
                             f"please report it with the request") from exc
 
 
-def _plan_within_resolution(problem: Problem) -> Plan:
-    t_start = time.perf_counter()
+def _in_original_units(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Plan:
+    """A plan of the scaled problem (planner.normalise) as a plan of ``problem``: the
+    trajectory and every time of the report mapped back, the bounds and the verification
+    computed again in the original units."""
+    tau = scales.time
+    traj = scales.trajectory(inner.trajectory)
+    rows = [replace(r, assumed_time=r.assumed_time * tau, initial_time=r.initial_time * tau,
+                    minimized_time=r.minimized_time * tau, compensated_time=r.compensated_time * tau)
+            for r in inner.per_joint]
+    refined = inner.refine
+    if refined is not None:
+        refined = replace(refined, ocqs_time=refined.ocqs_time * tau, refined_time=refined.refined_time * tau,
+                          gain=refined.gain * tau)
+    lb = lower_bounds(problem)
+    ms = (time.perf_counter() - t_start) * 1e3
+    return Plan(problem, traj, verify(traj, problem), rows, float(lb.max()), lb, inner.intervals * tau, ms,
+                inner.notes, dynamics=inner.dynamics, refine=refined)
+
+
+def lower_bounds(problem: Problem) -> np.ndarray:
+    """Per-joint lower bounds on the total time (planner.bounds): v+a in C1, jerk-aware in C2."""
+    U = problem.limits
+    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
+        return vaj_lower_bound(problem.via_points, U.velocity, U.acceleration, U.jerk)
+    return va_lower_bound(problem.via_points, U.velocity, U.acceleration)
+
+
+def _plan_within_resolution(problem: Problem, t_start: float) -> Plan:
     lim = problem.limits
     R = np.ptp(problem.via_points, axis=0)
     T_for = 2.0 * stop_and_go_time(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
@@ -299,11 +333,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
-    # The bounds take the user's limits (the planner's are never above them).
-    U = user.limits
-    lb_joint = va_lower_bound(problem.via_points, U.velocity, U.acceleration)
-    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
-        lb_joint = vaj_lower_bound(problem.via_points, U.velocity, U.acceleration, U.jerk)
+    lb_joint = lower_bounds(user)  # the user's limits (the planner's are never above them)
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
         from .refine import refine_plan

@@ -47,7 +47,7 @@ class Limits:
 @dataclass
 class SearchOptions:
     enabled: bool = True
-    theta_div: float = float(np.deg2rad(10.0))  # report, section III.6
+    theta_div: float | np.ndarray = float(np.deg2rad(10.0))  # report, section III.6 (or one per joint)
     tol: float = 0.01  # s, Table 3
 
 
@@ -105,7 +105,7 @@ class Problem:
         if self.continuity not in CONTINUITIES:
             raise InvalidProblem(f"must be one of {', '.join(CONTINUITIES)}", field="continuity")
         s = self.search
-        if not (np.isfinite(s.theta_div) and s.theta_div > 0):
+        if not (np.all(np.isfinite(s.theta_div)) and np.all(np.asarray(s.theta_div) > 0)):
             raise InvalidProblem("must be positive", field="search.theta_div")
         if not (np.isfinite(s.tol) and s.tol > 0):
             raise InvalidProblem("must be positive", field="search.tol")

@@ -41,9 +41,14 @@ def representable(V, A, J, R, T: float):
 
 
 def stop_and_go_time(via, V, A, J) -> float:
-    """An upper estimate of a plan's time: every joint stopping at every via-point, each
-    stretch at most d/V + V/A + A/J (a jerk-limited rest-to-rest move), all joints
-    synchronised on the slowest."""
+    """An estimate of a plan's time from above: every joint stopping at every via-point,
+    all joints synchronised on the slowest. A stretch of length d takes at most
+    rest_to_rest(d, V, a) + a/J for any a <= A (the acceleration ramps to a and back at
+    the jerk limit on both sides of a trapezoid at a); a = min(A, sqrt(V J), cbrt(d J^2))
+    keeps the ramps from dominating a short move."""
     d = np.abs(np.diff(np.asarray(via, float), axis=0))
-    t = rest_to_rest_time(d, V, A) + np.where(d > 0, A / J, 0.0)
+    V, A, J = (np.asarray(x, float) for x in (V, A, J))
+    a = np.minimum(A, np.minimum(np.sqrt(V * J), np.cbrt(d * J * J)))
+    a = np.where(a > 0, a, A)
+    t = np.where(d > 0, rest_to_rest_time(d, V, a) + a / J, 0.0)
     return float(t.max(axis=1).sum())

@@ -159,7 +159,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
                     4.0 * np.ptp(fitter.via, axis=0) + theta_div)
     o_same, o_apart = zeros.copy(), zeros.copy()
     base_same, base_apart = o_same.copy(), o_apart.copy()
-    step = np.full(N, float(theta_div))
+    theta_div = np.broadcast_to(np.asarray(theta_div, float), (N,)).copy()  # one step per joint
+    step = theta_div.copy()
     u = np.ones(N)
     active = np.ones(N, bool)
     live = np.ones((n, N), bool)
