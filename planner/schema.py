@@ -76,7 +76,8 @@ class PlanRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PUMA_EXAMPLE]})
 
-    robot: str = "puma600"
+    robot: str | None = Field("puma600", description="a name from GET /robots, or null: no robot (any number of "
+                                                      "joints, kinematic only, no position bounds unless given)")
     units: Literal["rad", "deg"] = "rad"
     via_points: list[list[Finite]] = Field(..., max_length=MAX_VIA_POINTS)
     intervals: list[Positive] | None = None
@@ -86,14 +87,15 @@ class PlanRequest(BaseModel):
     refine: Flag = Field(False, description="improve the OCQS plan towards the time-optimal one under the same "
                                              "limits and continuity (an IPOPT transcription; slower)")
     search: SearchModel = Field(default_factory=SearchModel)
-    dynamics: Flag = Field(True, description="torque check and dynamic scaling with the robot's model (section III.7)")
+    dynamics: Flag | None = Field(None, description="torque check and dynamic scaling with the robot's model "
+                                                     "(section III.7); default: on with a robot, off without")
     payload: Flag = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
     sample_rate: Annotated[float, Strict(), Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
 
     @field_validator("robot")
     @classmethod
-    def _known_robot(cls, v: str) -> str:
-        if v not in robot_names():
+    def _known_robot(cls, v: str | None) -> str | None:
+        if v is not None and v not in robot_names():
             raise ValueError(f"unknown robot {v!r}; known robots: {', '.join(robot_names())}")
         return v
 
@@ -146,6 +148,9 @@ class PlanRequest(BaseModel):
 
     @model_validator(mode="after")
     def _inside_bounds(self):
+        if self.robot is None and self.dynamics:
+            raise InvalidProblem("the dynamics need a robot model; with robot null the plan is kinematic",
+                                 field="dynamics")
         lower, upper = self.position_bounds_rad()
         via = np.asarray(self.via_points, float) * self.unit_factor
         tol = 1e-12 * (1.0 + np.abs(via))
@@ -161,9 +166,19 @@ class PlanRequest(BaseModel):
     def unit_factor(self) -> float:
         return math.pi / 180.0 if self.units == "deg" else 1.0
 
+    @property
+    def n_joints(self) -> int:
+        return len(self.via_points[0])
+
+    @property
+    def use_dynamics(self) -> bool:
+        return self.robot is not None if self.dynamics is None else self.dynamics
+
     def position_bounds_rad(self):
-        info = get_robot(self.robot)
         if self.limits.position is None:
+            if self.robot is None:
+                return np.full(self.n_joints, -np.inf), np.full(self.n_joints, np.inf)
+            info = get_robot(self.robot)
             return info.lower.copy(), info.upper.copy()
         f = self.unit_factor
         return np.asarray(self.limits.position.lower) * f, np.asarray(self.limits.position.upper) * f
@@ -171,12 +186,17 @@ class PlanRequest(BaseModel):
     def to_problem(self) -> Problem:
         """The problem in radians and SI units."""
         f = self.unit_factor
-        info = get_robot(self.robot)
         lower, upper = self.position_bounds_rad()
         lim = self.limits
         # Clip via-points that sit on a bound up to rounding of the unit conversion.
         via = np.clip(np.asarray(self.via_points, float) * f, lower, upper)
-        torque = np.asarray(lim.torque, float) if lim.torque is not None else info.effort.copy()
+        if self.robot is None:
+            names = [f"joint{j + 1}" for j in range(self.n_joints)]
+            torque = None if lim.torque is None else np.asarray(lim.torque, float)
+        else:
+            info = get_robot(self.robot)
+            names = list(info.joint_names)
+            torque = np.asarray(lim.torque, float) if lim.torque is not None else info.effort.copy()
         return Problem(
             via_points=via,
             limits=Limits(np.asarray(lim.velocity) * f, np.asarray(lim.acceleration) * f,
@@ -186,9 +206,9 @@ class PlanRequest(BaseModel):
             continuity=self.continuity,
             search=SearchOptions(self.search.enabled, math.radians(THETA_DIV_DEG) if self.search.theta_div is None
                                  else self.search.theta_div * f, self.search.tol),
-            joint_names=list(info.joint_names),
+            joint_names=names,
             robot=self.robot,
-            dynamics=self.dynamics,
+            dynamics=self.use_dynamics,
             payload=self.payload,
             refine=self.refine,
         )

@@ -44,7 +44,7 @@ class Health(BaseModel):
 class PlanSummary(BaseModel):
     id: str
     created: float = Field(description="Unix time the plan was made")
-    robot: str
+    robot: str | None = Field(description="the robot's name; null for a plan without a robot")
     mode: str
     n_via_points: int
     total_time: float

@@ -32,8 +32,11 @@ def index() -> FileResponse:
 def view_plan(plan_id: str, request: Request, store: StoreDep, viewer: ViewerDep) -> RedirectResponse:
     if viewer is None:
         raise HTTPException(404, "the viewer is off (start the service with OCQS_VIEWER=1)")
-    if store.get(plan_id) is None:
+    stored = store.get(plan_id)
+    if stored is None:
         raise HTTPException(404, f"no plan {plan_id!r} is kept (only the last {store.capacity} are)")
+    if stored.summary.robot is None:
+        raise HTTPException(422, "a plan without a robot (robot null) has no arm to show")
     viewer.show(plan_id)
     return RedirectResponse(f"http://{request.url.hostname}:{viewer.port}/", 303)
 
@@ -44,6 +47,8 @@ def plan_animation(plan_id: str, store: StoreDep) -> HTMLResponse:
     stored = store.get(plan_id)
     if stored is None:
         raise HTTPException(404, f"no plan {plan_id!r} is kept (only the last {store.capacity} are)")
+    if stored.summary.robot is None:
+        raise HTTPException(422, "a plan without a robot (robot null) has no arm to animate")
     from viewer import export_html, load_plan
 
     html = export_html(load_plan(json.loads(stored.body), plan_id=plan_id, robot=stored.summary.robot))

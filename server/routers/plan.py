@@ -47,7 +47,7 @@ async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)
     plan_id = uuid.uuid4().hex
     stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
     store.put(stored)
-    if viewer is not None:  # returns at once; the viewer thread reads the plan within a frame
+    if viewer is not None and req.robot is not None:  # at once; the viewer thread reads it within a frame
         viewer.submit(stored.body, req, plan_id, req.robot)
     # The JSON was made in the planning thread; return it as it is.
     return Response(stored.body, media_type="application/json",
