@@ -55,10 +55,10 @@ def free_port() -> int:
 
 @contextmanager
 def local_server(startup_timeout: float = 60.0):
-    """``python -m planner serve`` on a free loopback port, stopped on exit."""
+    """``python -m server serve`` on a free loopback port, stopped on exit."""
     port = free_port()
     env = dict(os.environ)
-    proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--port", str(port)], cwd=ROOT, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "server", "serve", "--port", str(port)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
     try:

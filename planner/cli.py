@@ -1,11 +1,11 @@
-"""Command line: ``python -m planner plan REQUEST.json`` (also ``ocqs plan``).
+"""The library's command line: ``python -m planner plan REQUEST.json``.
 
 Prints the response JSON of the API contract; ``--table`` prints the per-joint
 bookkeeping of the report's Table 3 instead, with the total time, the lower bound and the
-checks; ``--html OUT.html`` also writes the animation as one offline HTML file. Exit status
-2 on a bad or infeasible request, with the reason on stderr. ``ocqs serve`` runs the HTTP
-service; ``ocqs view PLAN.json`` shows a saved plan in the 3D viewer. The web stack and the
-viewer are imported inside their subcommands only.
+checks. Exit status 0: planned and verified; 1: planned but the verifier found a violation
+(a bug); 2: a bad or infeasible request, with the field and the reason on stderr. It needs
+nothing but the planner: the application's ``ocqs`` command (``server.cli``: plan with
+``--html``, serve, view) builds on it.
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from collections.abc import Callable
 
 from pydantic import ValidationError
 
@@ -49,7 +50,7 @@ def format_table(resp: PlanResponse) -> str:
     return "\n".join(lines)
 
 
-def _error_text(exc: Exception) -> str:
+def error_text(exc: Exception) -> str:
     if isinstance(exc, ValidationError):
         parts = []
         for e in exc.errors():
@@ -59,28 +60,30 @@ def _error_text(exc: Exception) -> str:
     return f"cannot plan: {exc}"
 
 
-def cmd_plan(args) -> int:
+def read_request(path: str) -> dict | None:
+    """The JSON of a request file, or None after saying why on stderr."""
     try:
-        with open(args.request, encoding="utf-8") as fh:
-            payload = json.load(fh)
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
     except (OSError, json.JSONDecodeError) as exc:
-        print(f"error: cannot read {args.request}: {exc}", file=sys.stderr)
+        print(f"error: cannot read {path}: {exc}", file=sys.stderr)
+        return None
+
+
+def cmd_plan(args, html: Callable[[PlanRequest, PlanResponse, str], None] | None = None) -> int:
+    """Plan a request file; ``html(request, response, path)`` writes ``--html`` when the
+    application offers it."""
+    payload = read_request(args.request)
+    if payload is None:
         return 2
     try:
         req = PlanRequest.model_validate(payload)
         resp = plan_request(req)
     except (ValidationError, PlannerError) as exc:
-        print("error: " + _error_text(exc), file=sys.stderr)
+        print("error: " + error_text(exc), file=sys.stderr)
         return 2
-    if args.html:
-        # Imported here: the planner library itself never imports the viewer (viser).
-        from viewer import export_html, load_plan
-
-        html = export_html(load_plan(resp.model_dump(mode="json"), req))
-        with open(args.html, "w", encoding="utf-8") as fh:
-            fh.write(html)
-        print(f"wrote {args.html} ({len(html) / 1e6:.1f} MB): open it in a browser, no server needed",
-              file=sys.stderr)
+    if getattr(args, "html", None) and html is not None:
+        html(req, resp, args.html)
     if args.table:
         print(format_table(resp))
     else:
@@ -88,76 +91,16 @@ def cmd_plan(args) -> int:
     return 0 if resp.report.checks.ok else 1
 
 
-def cmd_serve(args) -> int:
-    # Imported here so that the planner library itself never imports the web stack.
-    from server import serve
-
-    return serve(host=args.host, port=args.port)
-
-
-def cmd_view(args) -> int:
-    """Show a saved response of POST /plan (or plan a request file first) in the 3D viewer."""
-    try:
-        with open(args.plan, encoding="utf-8") as fh:
-            payload = json.load(fh)
-        request = None
-        if args.request:
-            with open(args.request, encoding="utf-8") as fh:
-                request = PlanRequest.model_validate(json.load(fh))
-    except (OSError, json.JSONDecodeError) as exc:
-        print(f"error: cannot read {exc.filename or args.plan}: {exc}", file=sys.stderr)
-        return 2
-    except ValidationError as exc:
-        print("error: " + _error_text(exc), file=sys.stderr)
-        return 2
-    if "pieces" not in payload:  # a request, not a response: plan it
-        try:
-            request = PlanRequest.model_validate(payload)
-            payload = plan_request(request).model_dump(mode="json")
-        except (ValidationError, PlannerError) as exc:
-            print("error: " + _error_text(exc), file=sys.stderr)
-            return 2
-    import time
-
-    from viewer import PlanViewer
-
-    viewer = PlanViewer(host=args.host, port=args.port)
-    try:
-        viewer.submit(payload, request, payload.get("id") or "saved-plan", args.robot)
-        print(f"viewer on http://{args.host}:{viewer.port}/ (Ctrl-C to stop)", file=sys.stderr, flush=True)
-        while True:
-            time.sleep(3600)
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        viewer.close()
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="ocqs", description="Minimum-time joint trajectories (OCQS), verified.")
-    sub = p.add_subparsers(dest="command", required=True)
-    pl = sub.add_parser("plan", help="plan a request file and print the response JSON")
-    pl.add_argument("request", help="request JSON file (see the API contract)")
-    pl.add_argument("--table", action="store_true", help="print the Table 3 bookkeeping instead of JSON")
-    pl.add_argument("--compact", action="store_true", help="JSON on one line")
-    pl.add_argument("--html", metavar="OUT.html", default=None,
-                    help="also write the plan's animation as one self-contained HTML file (plays offline)")
-    pl.set_defaults(func=cmd_plan)
-    sv = sub.add_parser("serve", help="run the HTTP service (POST /plan) with uvicorn")
-    sv.add_argument("--host", default=None, help="address to bind (default: OCQS_HOST, else 127.0.0.1)")
-    sv.add_argument("--port", type=int, default=None, help="port to bind (default: OCQS_PORT, else 8000)")
-    sv.set_defaults(func=cmd_serve)
-    vw = sub.add_parser("view", help="show a saved plan (response JSON, or a request to plan) in the 3D viewer")
-    vw.add_argument("plan", help="a response of POST /plan saved as JSON (or a request file: it is planned first)")
-    vw.add_argument("--request", default=None, help="the request of that response, for the limits drawn "
-                    "(without it they are read back from report.checks.max_ratio)")
-    vw.add_argument("--robot", default=None, help="robot name (default: the one whose joint names match)")
-    vw.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    vw.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
-    vw.set_defaults(func=cmd_view)
-    return p
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("request", help="request JSON file (see the API contract)")
+    p.add_argument("--table", action="store_true", help="print the Table 3 bookkeeping instead of JSON")
+    p.add_argument("--compact", action="store_true", help="JSON on one line")
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    return args.func(args)
+    p = argparse.ArgumentParser(prog="python -m planner", description="Minimum-time joint trajectories (OCQS), "
+                                "verified.")
+    sub = p.add_subparsers(dest="command", required=True)
+    add_plan_arguments(sub.add_parser("plan", help="plan a request file and print the response JSON"))
+    args = p.parse_args(argv)
+    return cmd_plan(args)

@@ -58,7 +58,7 @@ def chromium():
 
 @contextmanager
 def running_service(viewer: bool = True, example: bool = True, **env):
-    """``python -m planner serve`` (the ``ocqs serve`` command) on free loopback ports.
+    """``python -m server serve`` (the ``ocqs serve`` command) on free loopback ports.
 
     Yields ``(base_url, health)``; with the viewer on, waits until it runs (and, with
     ``example``, until the PUMA example is planned, so the viewer shows it).
@@ -69,7 +69,7 @@ def running_service(viewer: bool = True, example: bool = True, **env):
                     "OCQS_VIEWER_EXAMPLE": str(example).lower()})
     environ.update({f"OCQS_{k.upper()}": str(v) for k, v in env.items()})
     with tempfile.TemporaryFile("w+") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "planner", "serve", "--port", str(port)], cwd=ROOT,
+        proc = subprocess.Popen([sys.executable, "-m", "server", "serve", "--port", str(port)], cwd=ROOT,
                                 env=environ, stdout=log, stderr=subprocess.STDOUT)
         base = f"http://127.0.0.1:{port}"
         try:

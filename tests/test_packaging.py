@@ -443,7 +443,7 @@ def readme_server(tmp_path_factory):
     port = 8000 if port_is_free(8000) else free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("OCQS_")}
     env.update(OCQS_VIEWER="false", OCQS_PORT=str(port))
-    cmd = [sys.executable, "-m", "planner", "serve", "--port", str(port)]
+    cmd = [sys.executable, "-m", "server", "serve", "--port", str(port)]
     with running(cmd, ROOT, env, port, tmp_path_factory.mktemp("readme") / "server.log"):
         yield port
 

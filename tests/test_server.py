@@ -1,7 +1,7 @@
 """The HTTP service (issue 4): POST /plan and friends, in-process and over a real uvicorn.
 
 In-process tests drive the app through httpx's ASGI transport with the app's lifespan
-running; the others start ``python -m planner serve`` (the ``ocqs serve`` command) on a free
+running; the others start ``python -m server serve`` (the ``ocqs serve`` command) on a free
 loopback port. Every plan a test receives is checked here, independently of the server: its
 verifier said ok, its pieces hit the via-points at the via times, and ``joint_trajectory``
 is the samples in radians.
@@ -456,7 +456,7 @@ def test_settings_come_from_the_environment(monkeypatch):
 def test_serve_binds_loopback_by_default(monkeypatch):
     import uvicorn
 
-    from planner.cli import main
+    from server.cli import main
 
     calls = []
     monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
@@ -481,7 +481,7 @@ def test_the_planner_library_imports_no_web_stack():
 
 @contextmanager
 def running_server(**env):
-    """``python -m planner serve`` on a free loopback port, viewer off; yields its base URL."""
+    """``python -m server serve`` on a free loopback port, viewer off; yields its base URL."""
     with running_service(viewer=False, example=False, **env) as (base, _health):
         yield base
 

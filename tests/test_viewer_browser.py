@@ -112,10 +112,10 @@ def test_a_plan_posted_through_the_api_appears_in_the_viewer(service, viewer_pag
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory):
-    """``ocqs plan examples/puma600_report.json --html OUT.html`` (as python -m planner)."""
+    """``ocqs plan examples/puma600_report.json --html OUT.html`` (as python -m server)."""
     ARTIFACTS.mkdir(exist_ok=True)
     out = ARTIFACTS / "puma600_animation.html"
-    run = subprocess.run([sys.executable, "-m", "planner", "plan", "examples/puma600_report.json", "--compact",
+    run = subprocess.run([sys.executable, "-m", "server", "plan", "examples/puma600_report.json", "--compact",
                           "--html", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=180)
     return run, out
 

@@ -1,4 +1,4 @@
-"""The page at ``/`` (``server/static``: plain HTML, CSS and JS, no external CDN) and the
+"""The page at ``/`` (``static/``: plain HTML, CSS and JS, no external CDN) and the
 links from it to the 3D viewer. Not part of the API contract: hidden from the OpenAPI document.
 
 - ``GET /``: the planning page.
@@ -11,14 +11,14 @@ links from it to the 3D viewer. Not part of the API contract: hidden from the Op
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
+import static
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
 
 from ..deps import StoreDep, ViewerDep
 
-STATIC = Path(__file__).resolve().parent.parent / "static"
+STATIC = static.DIR  # the page's files: the top-level static/ folder, package data in the wheel
 
 router = APIRouter(include_in_schema=False)
 
