@@ -11,7 +11,7 @@ STAMP       := $(VENV)/.installed
 CHROMIUM    := /usr/bin/chromium
 PYTEST_ARGS ?=
 
-.PHONY: run test venv chromium clean
+.PHONY: run test lint venv chromium clean
 
 $(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -39,8 +39,13 @@ chromium:
 	  exit 1; \
 	fi
 
+# The architecture's contracts (import-linter, pyproject.toml) and the linter (ruff).
+lint: $(STAMP)
+	$(BIN)/lint-imports
+	$(BIN)/ruff check .
+
 # pytest exits 5 when it collected no test: that is a failure here, never a silent pass.
-test: $(STAMP) chromium
+test: $(STAMP) chromium lint
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5): failing"; fi; \
 	exit $$rc

@@ -28,6 +28,7 @@ from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet
 from .normalise import Scales
 from .problem import Problem
+from . import refine as refinement
 from .refine import RefineReport
 from .resolution import representable, stop_and_go_time
 from .scaling import scale_factor
@@ -197,6 +198,8 @@ def plan(problem: Problem) -> Plan:
     pieces between absolute break times (planner.resolution: only at extreme ratios such as
     A T / V of 1e8); the verification and the lower bound use the user's limits. When the
     plan comes out longer than the time those limits were set for, it is planned again."""
+    if problem.refine and not refinement.available():  # the optional extra is checked by its own package
+        raise InvalidProblem(refinement.MISSING, field="refine")
     try:
         t_start = time.perf_counter()
         lim = problem.limits

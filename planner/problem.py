@@ -116,11 +116,6 @@ class Problem:
                 raise InvalidProblem("the dynamics need torque limits", field="limits.torque")
             if not (np.isfinite(self.torque_rate) and self.torque_rate > 0):
                 raise InvalidProblem("must be positive", field="torque_rate")
-        if self.refine:
-            from .refine import MISSING, available
-
-            if not available():
-                raise InvalidProblem(MISSING, field="refine")
         if self.joint_names is None:
             self.joint_names = [f"joint{j + 1}" for j in range(N)]
         elif len(self.joint_names) != N:

@@ -647,7 +647,7 @@ def test_the_request_field_reaches_the_problem():
 def test_without_casadi_a_refine_problem_is_invalid_naming_refine(monkeypatch):
     monkeypatch.setattr(refine_mod, "available", lambda: False)
     with pytest.raises(InvalidProblem) as info:
-        puma_case("C1", refine=True)
+        plan(puma_case("C1", refine=True))
     assert info.value.field == "refine"
     assert "casadi" in str(info.value)
     # without refine nothing needs casadi
