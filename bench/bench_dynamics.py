@@ -32,18 +32,16 @@ import pinocchio as pin
 from planner import dynamics
 from planner.plan import plan
 from planner.problem import Limits, Problem
-from planner.robots import PUMA600, load_model
+import puma
+
+from planner.robots import load_model
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--repeats", type=int, default=21, help="runs per variant (default 21)")
 parser.add_argument("--json", action="store_true", help="also print the results as JSON")
 args = parser.parse_args()
 
-VIA = np.deg2rad([[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                  [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10],
-                  [100, -70, -10, 60, 50, 10], [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]])
-LIMITS = Limits(np.deg2rad([100, 95, 100, 150, 130, 110]), np.deg2rad([45, 40, 75, 70, 90, 80]),
-                np.deg2rad([60, 60, 55, 70, 75, 70]), PUMA600.lower, PUMA600.upper)
+VIA, LIMITS = puma.VIA, puma.limits()
 DURATION, RATE = 15.0, 1000.0  # s, Hz: the "15 s plan at 1 kHz"
 
 traj = plan(Problem(VIA, LIMITS)).trajectory

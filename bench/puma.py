@@ -3,13 +3,12 @@
 import numpy as np
 
 from planner import Limits
-from planner.robots import PUMA600
+from planner.robots import PUMA600, puma_dh
 
-VIA = np.deg2rad([[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                  [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10], [100, -70, -10, 60, 50, 10],
-                  [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]])
-V, A, J = (np.deg2rad(x) for x in ([100, 95, 100, 150, 130, 110], [45, 40, 75, 70, 90, 80], [60, 60, 55, 70, 75, 70]))
-TORQUE = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])  # N m, Table 2
+VIA = np.deg2rad(puma_dh.TABLE1_VIA_DEG)
+V, A, J = (np.deg2rad(x) for x in (puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG,
+                                   puma_dh.TABLE2_JERK_DEG))
+TORQUE = np.array(puma_dh.TABLE2_TORQUE_NM)  # N m, Table 2
 
 
 def limits(torque=None) -> Limits:

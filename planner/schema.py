@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationInfo, field
 
 from .errors import InvalidProblem
 from .problem import Limits, Problem, SearchOptions
-from .robots import get_robot, robot_names
+from .robots import get_robot, puma_dh, robot_names
 
 # Numbers are strict: a string ("0.1") or a boolean where a number belongs is a bug of the
 # caller's and a 422 naming the field, never coerced (integers are numbers and accepted).
@@ -28,15 +28,13 @@ THETA_DIV_DEG = 10.0  # the report's first search step (section III.6), whatever
 PUMA_EXAMPLE = {
     "robot": "puma600",
     "units": "deg",
-    "via_points": [[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-                   [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10], [100, -70, -10, 60, 50, 10],
-                   [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]],
+    "via_points": [list(row) for row in puma_dh.TABLE1_VIA_DEG],
     "intervals": None,
     "limits": {
-        "velocity": [100, 95, 100, 150, 130, 110],
-        "acceleration": [45, 40, 75, 70, 90, 80],
-        "jerk": [60, 60, 55, 70, 75, 70],
-        "torque": [97.6, 186.4, 89.4, 24.2, 20.1, 21.3],
+        "velocity": list(puma_dh.TABLE2_VELOCITY_DEG),
+        "acceleration": list(puma_dh.TABLE2_ACCELERATION_DEG),
+        "jerk": list(puma_dh.TABLE2_JERK_DEG),
+        "torque": list(puma_dh.TABLE2_TORQUE_NM),
     },
     "mode": "constrained",
     "continuity": "C1",

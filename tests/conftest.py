@@ -12,24 +12,15 @@ import pytest
 
 from planner.plan import plan
 from planner.problem import Limits, Problem, SearchOptions
-from planner.robots import PUMA600
+from planner.robots import PUMA600, puma_dh
 from planner.verify import verify
 
-# Report, Table 1: via-points (deg), rows are via-points, columns joints 1-6.
-PUMA_VIA_DEG = [
-    [10, 15, 45, 5, 10, 6],
-    [60, 25, 180, 20, 30, 40],
-    [75, 30, 200, 60, -40, 80],
-    [130, -45, 120, 110, -60, 70],
-    [110, -55, 15, 20, 10, -10],
-    [100, -70, -10, 60, 50, 10],
-    [-10, -10, 100, -100, -40, 30],
-    [-50, 10, 50, -30, 10, 20],
-]
-# Report, Table 2: limits in deg/s, deg/s^2, deg/s^3.
-PUMA_VELOCITY_DEG = [100, 95, 100, 150, 130, 110]
-PUMA_ACCELERATION_DEG = [45, 40, 75, 70, 90, 80]
-PUMA_JERK_DEG = [60, 60, 55, 70, 75, 70]
+# The report's case (Table 1 via-points, Table 2 limits, deg): one source, planner.robots.puma_dh.
+PUMA_VIA_DEG = [list(row) for row in puma_dh.TABLE1_VIA_DEG]
+PUMA_VELOCITY_DEG = list(puma_dh.TABLE2_VELOCITY_DEG)
+PUMA_ACCELERATION_DEG = list(puma_dh.TABLE2_ACCELERATION_DEG)
+PUMA_JERK_DEG = list(puma_dh.TABLE2_JERK_DEG)
+PUMA_TORQUE = list(puma_dh.TABLE2_TORQUE_NM)
 
 
 def pytest_addoption(parser):

@@ -10,9 +10,10 @@ from hypothesis import strategies as st
 from planner import InvalidProblem, Limits, PlannerError, Problem, SearchOptions, plan, verify
 from planner.bounds import vaj_lower_bound
 from planner.robots import PUMA600
+from planner.robots import puma_dh
 from tests.conftest import PUMA_VIA_DEG
 
-VEL, ACC, JERK = [100, 95, 100, 150, 130, 110], [45, 40, 75, 70, 90, 80], [60, 60, 55, 70, 75, 70]
+VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
 RUCKIG_STOP_AND_GO = 24.915  # s, Ruckig 0.19.4 stopping at every via-point (issue 7)
 
 

@@ -6,11 +6,12 @@ import pytest
 from planner import InfeasibleProblem, Limits, Problem, plan
 from planner.robots import get_robot
 from planner.schema import PlanRequest, plan_request
+from planner.robots import puma_dh
 from tests.conftest import PUMA_VIA_DEG
 
 PUMA = get_robot("puma600")
-VEL, ACC, JERK = [100, 95, 100, 150, 130, 110], [45, 40, 75, 70, 90, 80], [60, 60, 55, 70, 75, 70]
-REPORT_TORQUE = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])  # N m, Table 2
+VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
+REPORT_TORQUE = np.array(puma_dh.TABLE2_TORQUE_NM)  # N m, Table 2
 
 
 def puma(torque, payload=False, mode="constrained"):

@@ -16,10 +16,10 @@ from conftest import PUMA_VIA_DEG
 from planner.dynamics import (Dynamics, check_holdable, gravity_torques, joint_torques, required_scale,
                               scaled_torques, torque_profile, torque_ratios)
 from planner.errors import InfeasibleProblem, InvalidProblem
-from planner.robots import PUMA600, get_robot, load_model
+from planner.robots import PUMA600, get_robot, load_model, puma_dh
 
 RATE = 1000.0  # Hz: the sampling rate for torque checks
-PUMA_TORQUE_NM = np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])  # report, Table 2
+PUMA_TORQUE_NM = np.array(puma_dh.TABLE2_TORQUE_NM)  # report, Table 2
 
 
 @pytest.fixture(scope="module")

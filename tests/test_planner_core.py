@@ -12,14 +12,12 @@ import pytest
 from planner import Limits, Problem, SearchOptions, plan, verify
 from planner.connection import is_feasible, min_time, next_feasible, profile
 from planner.layout import ClampedSpline, knot_positions, knot_times, via_knot
-from planner.robots import PUMA600
+from planner.robots import PUMA600, puma_dh
 from planner.schema import PlanRequest, plan_request
 
 ROOT = Path(__file__).resolve().parents[1]
-VIA_DEG = [[10, 15, 45, 5, 10, 6], [60, 25, 180, 20, 30, 40], [75, 30, 200, 60, -40, 80],
-           [130, -45, 120, 110, -60, 70], [110, -55, 15, 20, 10, -10], [100, -70, -10, 60, 50, 10],
-           [-10, -10, 100, -100, -40, 30], [-50, 10, 50, -30, 10, 20]]
-VEL, ACC, JERK = [100, 95, 100, 150, 130, 110], [45, 40, 75, 70, 90, 80], [60, 60, 55, 70, 75, 70]
+VIA_DEG = [list(row) for row in puma_dh.TABLE1_VIA_DEG]
+VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
 TOPPRA_TIME = 14.378  # s, TOPP-RA 0.6.10 on a cubic-spline path through the same via-points (issue 2)
 VA_BOUND = 11.253  # s, joint 4's five rest-to-rest stretches under v and a limits
 

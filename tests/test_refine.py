@@ -35,6 +35,7 @@ import planner.refine as refine_mod
 from planner.errors import InfeasibleProblem, InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.problem import Limits, Problem
+from planner.robots import puma_dh
 from planner.refine import RefineReport, dilate, solve
 from planner.schema import PUMA_EXAMPLE, PlanRequest, RefineModel, plan_request
 from planner.verify import verify
@@ -49,7 +50,7 @@ REFERENCE = {"C1": 13.151, "C2": 16.032}
 OCQS_TOTAL = {("C1", "constrained"): 13.921, ("C2", "constrained"): 21.511,
               ("C1", "unconstrained"): 11.442, ("C2", "unconstrained"): 18.337}
 # The report's torque limits (N m), PUMA 600 joints 1-6.
-PUMA_TORQUE = [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
+PUMA_TORQUE = list(puma_dh.TABLE2_TORQUE_NM)
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
 

@@ -24,7 +24,7 @@ import httpx
 import numpy as np
 import pytest
 
-from planner.robots import get_robot
+from planner.robots import get_robot, puma_dh
 from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
 from server import Settings
 from tests.browser import app_with_client, running_service
@@ -192,7 +192,7 @@ async def test_robots_give_bounds_in_rad_and_deg_and_effort(client):
     assert p["n_joints"] == 6 and p["joint_names"][0] == "joint1"
     np.testing.assert_allclose(p["lower_deg"], [-160, -225, -45, -110, -100, -266])
     np.testing.assert_allclose(np.deg2rad(p["upper_deg"]), p["upper_rad"])
-    assert p["effort"] == [97.6, 186.4, 89.4, 24.2, 20.1, 21.3]
+    assert p["effort"] == list(puma_dh.TABLE2_TORQUE_NM)
 
 
 @pytest.mark.anyio
@@ -214,13 +214,13 @@ async def test_health_reports_the_viewer_port_when_the_viewer_is_on():
 
 @pytest.mark.anyio
 async def test_via_points_of_the_wrong_shape_are_422(client):
-    resp = await client.post("/plan", json=puma(via_points=[10, 15, 45, 5, 10, 6]))
+    resp = await client.post("/plan", json=puma(via_points=list(puma_dh.TABLE1_VIA_DEG[0])))
     assert_names_field(resp, "via_points")
 
 
 @pytest.mark.anyio
 async def test_fewer_than_two_via_points_are_422(client):
-    resp = await client.post("/plan", json=puma(via_points=[[10, 15, 45, 5, 10, 6]]))
+    resp = await client.post("/plan", json=puma(via_points=[list(puma_dh.TABLE1_VIA_DEG[0])]))
     detail = assert_names_field(resp, "via_points")
     assert "at least 2" in detail[0]["msg"]
 
@@ -299,7 +299,7 @@ async def test_json_nested_too_deeply_is_422(client):
 
 @pytest.mark.anyio
 async def test_a_problem_the_planner_refuses_is_422_with_its_message(client):
-    resp = await client.post("/plan", json=puma(via_points=[[10, 15, 45, 5, 10, 6]] * 3))
+    resp = await client.post("/plan", json=puma(via_points=[list(puma_dh.TABLE1_VIA_DEG[0])] * 3))
     assert resp.status_code == 422
     assert resp.json()["detail"].startswith("via_points: ")
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import puma_dh
+
 
 @dataclass(frozen=True)
 class RobotInfo:
@@ -34,9 +36,9 @@ def _deg(values) -> np.ndarray:
 PUMA600 = RobotInfo(
     name="puma600",
     joint_names=tuple(f"joint{i}" for i in range(1, 7)),
-    lower=_deg([-160, -225, -45, -110, -100, -266]),
-    upper=_deg([160, 45, 225, 170, 100, 266]),
-    effort=np.array([97.6, 186.4, 89.4, 24.2, 20.1, 21.3]),
+    lower=puma_dh.LOWER.copy(),
+    upper=puma_dh.UPPER.copy(),
+    effort=puma_dh.EFFORT_LIMIT.copy(),
     description="Unimation PUMA 600, data of Zalzala & Morris (1988), Appendix D",
 )
 

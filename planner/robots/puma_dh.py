@@ -53,9 +53,20 @@ DH_D = _frozen([0, 149.09, 0, 433.07, 0, 56.25], _MM)  # m
 LOWER = _frozen([-160, -225, -45, -110, -100, -266], _DEG)  # rad
 UPPER = _frozen([160, 45, 225, 170, 100, 266], _DEG)  # rad
 
-# Table 2: velocity and torque limits (acceleration and jerk limits belong to the request).
-VELOCITY_LIMIT = _frozen([100, 95, 100, 150, 130, 110], _DEG)  # rad/s
-EFFORT_LIMIT = _frozen([97.6, 186.4, 89.4, 24.2, 20.1, 21.3])  # N m
+# The report's case, as printed: Table 1's via-points (deg; rows are via-points, columns
+# joints 1-6) and Table 2's limits (deg/s, deg/s^2, deg/s^3, N m). Every test, bench script
+# and example takes them from here.
+TABLE1_VIA_DEG = ((10, 15, 45, 5, 10, 6), (60, 25, 180, 20, 30, 40), (75, 30, 200, 60, -40, 80),
+                  (130, -45, 120, 110, -60, 70), (110, -55, 15, 20, 10, -10), (100, -70, -10, 60, 50, 10),
+                  (-10, -10, 100, -100, -40, 30), (-50, 10, 50, -30, 10, 20))
+TABLE2_VELOCITY_DEG = (100, 95, 100, 150, 130, 110)
+TABLE2_ACCELERATION_DEG = (45, 40, 75, 70, 90, 80)
+TABLE2_JERK_DEG = (60, 60, 55, 70, 75, 70)
+TABLE2_TORQUE_NM = (97.6, 186.4, 89.4, 24.2, 20.1, 21.3)
+
+# Table 2: velocity and torque limits of the arm (acceleration and jerk limits belong to the request).
+VELOCITY_LIMIT = _frozen(TABLE2_VELOCITY_DEG, _DEG)  # rad/s
+EFFORT_LIMIT = _frozen(TABLE2_TORQUE_NM)  # N m
 
 # Table D.2: link masses (kg) and centres of mass in DH frame i (m).
 LINK_MASS = _frozen([2.27, 15.91, 6.82, 3.18, 0.91, 0.45])
