@@ -9,6 +9,13 @@ exponent log(t2/t1)/log(n2/n1) between sizes from the minima. Random problems: N
 PUMA 600 limits, via-points uniform in +-120 deg clipped to the PUMA bounds, RNG seeded
 with n (as in bench_planner.py). Targets (issue): PUMA <= 12 ms (half of TOPP-RA's time
 here), n = 1000 under 1 s, growth close to linear.
+
+Then a long program shaped like a real one: a 6-joint random walk of --walk-n via-points
+(np.cumsum of N(0, --walk-step rad) steps from the middle of the ranges, RNG seeded with 0),
+clipped at the PUMA 600's ranges (so some via-points sit on a bound), Table 2 limits, C1,
+search on, no dynamics. Printed: the plan's total time, its lower bound, the compute time
+(median and min of --walk-repeats runs) and ``ok``: the plan's verification and an
+independent re-run of planner.verify.verify on its trajectory, both passed.
 """
 
 import argparse
@@ -20,14 +27,18 @@ import numpy as np
 from planner.plan import plan
 from planner.problem import Limits, Problem, SearchOptions
 from planner.robots import PUMA600
+from planner.verify import verify
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--repeats", type=int, default=0, help="repeats per case (default: by size)")
 parser.add_argument("--sizes", type=int, nargs="*", default=[10, 100, 1000])
 parser.add_argument("--mode", default="constrained", choices=["constrained", "unconstrained"])
+parser.add_argument("--walk-n", type=int, default=1000, help="via-points of the random-walk program (0: skip it)")
+parser.add_argument("--walk-step", type=float, default=0.05, help="standard deviation of its steps (rad)")
+parser.add_argument("--walk-repeats", type=int, default=5, help="runs of the random-walk program")
 args = parser.parse_args()
 
-from puma import A, J, V, VIA  # noqa: E402  (the report's case, shared by the bench scripts)
+from puma import VIA, A, J, V  # noqa: E402  (the report's case, shared by the bench scripts)
 
 
 def make_problem(via):
@@ -65,3 +76,17 @@ for n in args.sizes:
     if prev:
         print(f"{'':12} growth exponent {np.log(min(times) / prev[1]) / np.log(n / prev[0]):.2f}")
     prev = (n, min(times))
+
+if args.walk_n:
+    rng = np.random.default_rng(0)
+    mid = (PUMA600.lower + PUMA600.upper) / 2
+    walk = mid + np.cumsum(rng.normal(0.0, args.walk_step, (args.walk_n, 6)), axis=0)
+    walk = np.clip(walk, PUMA600.lower, PUMA600.upper)
+    on_bound = int(((walk == PUMA600.lower) | (walk == PUMA600.upper)).sum())
+    p, times = timed(walk, max(1, args.walk_repeats))
+    ok = p.verification.ok and verify(p.trajectory, p.problem).ok
+    print(f"\nrandom walk: n = {args.walk_n}, 6 joints, steps N(0, {args.walk_step:g} rad), clipped at the PUMA "
+          f"ranges ({on_bound} values on a bound); C1, search on, no dynamics, {args.mode}")
+    print(f"{'plan time [s]':>14} {'bound [s]':>10} {'median[ms]':>11} {'min[ms]':>9} {'runs':>5} {'ok':>5}")
+    print(f"{p.total_time:14.4f} {p.lower_bound:10.4f} {1e3 * statistics.median(times):11.1f} "
+          f"{1e3 * min(times):9.1f} {len(times):5d} {str(ok):>5}", flush=True)
