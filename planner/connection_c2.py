@@ -171,21 +171,24 @@ def min_time_c2(pa, va, aa, pb, vb, ab, V, A, J) -> float:
 
 
 
+def _profile(T, pa, va, aa, pb, vb, ab, V, A, J) -> Profile:
+    if T > 0 and va == vb == aa == ab == 0.0:
+        # Rest to rest: the shortest move slowed down to T (t -> c t divides v, a, j by c,
+        # c^2, c^3 and keeps both ends at rest). It is monotone, so it stays between its
+        # via-points; Ruckig's own profile at a long fixed duration need not be (under
+        # J = 0.004 one swung 24,000 rad out and back).
+        fast = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None)
+        c = T / fast.duration if fast.duration > 0 else 1.0
+        return fast if c <= 1.0 else Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
+    return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+
+
 def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     """The connection of duration >= T (exactly T unless T lies in a blocked interval):
     returns (durations (P,), coeffs (P, 4), duration)."""
-    try:
-        prof = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
-    except NoConnection:
-        if not (T > 0 and va == vb == aa == ab == 0.0):
-            raise
-        # A rest-to-rest move always exists: the shortest one slowed down to T (t -> c t
-        # divides v, a, j by c, c^2, c^3 and keeps the boundary states at rest).
-        fast = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None)
-        c = T / fast.duration if fast.duration > 0 else 1.0
-        if c < 1.0:
-            raise
-        prof = Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
+    if T > 0 and pa == pb and va == vb == aa == ab == 0.0:  # at rest throughout
+        return np.array([float(T)]), np.array([[pa, 0.0, 0.0, 0.0]]), float(T)
+    prof = _profile(T, pa, va, aa, pb, vb, ab, V, A, J)
     # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
     # shifted by the miss and solving again brings the miss down to rounding.
     aim = pb
@@ -194,30 +197,43 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
         if abs(miss) <= 1e-13 * (1.0 + abs(pb)):
             break
         try:
-            again = _solver().solve(pa, va, aa, aim + miss, vb, ab, V, A, J, T if T > 0 else None)
+            again = _profile(T, pa, va, aa, aim + miss, vb, ab, V, A, J)
         except NoConnection:
             break
         miss2 = pb - _end_position(again, pa, va, aa)
         if abs(miss2) >= abs(miss) or abs(again.duration - prof.duration) > 1e-9 * (1.0 + prof.duration):
             break
         prof, aim, miss = again, aim + miss, miss2
-    durs, cfs = [], []
-    for i in range(7):
-        if prof.t[i] > 0:
-            durs.append(prof.t[i])
-            cfs.append([prof.p[i], prof.v[i], prof.a[i] / 2.0, prof.j[i] / 6.0])
-    if not durs:
-        durs, cfs = [0.0], [[pa, va, aa / 2.0, 0.0]]
-    durs, cfs = np.array(durs), np.array(cfs)
-    # Ruckig's phase states are exact to about 1e-8 in position over long profiles; a linear
-    # correction in time puts the end exactly on the target (it adds delta/T to the velocity,
-    # a few 1e-10, and leaves acceleration and jerk unchanged).
-    total = float(durs.sum())
-    if total > 0:
-        d = durs[-1]
-        c = cfs[-1]
-        delta = pb - (c[0] + d * (c[1] + d * (c[2] + d * c[3])))
-        starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
-        cfs[:, 0] += delta * starts / total
-        cfs[:, 1] += delta / total
-    return durs, cfs, prof.duration
+    keep = [i for i in range(7) if prof.t[i] > 0]
+    if not keep:
+        return np.array([0.0]), np.array([[pa, va, aa / 2.0, 0.0]]), prof.duration
+    durs = np.array([prof.t[i] for i in keep])
+    jerks = np.array([prof.j[i] for i in keep])
+    # The phases must add up to the duration the synchronisation uses: the trajectory's
+    # builder anchors the last piece at the via instant and would take up a difference
+    # (1e-12 s from Ruckig) by shifting that piece's origin, i.e. a jump of J x 1e-12 in
+    # acceleration. The longest phase absorbs it (preferably one of constant acceleration).
+    flat = np.flatnonzero(jerks == 0.0)
+    i_long = int(flat[np.argmax(durs[flat])]) if len(flat) else int(np.argmax(durs))
+    total = float(T) if T > 0 and abs(prof.duration - T) <= 1e-9 * T else prof.duration
+    durs[i_long] += total - durs.sum()
+    # Ruckig's phase durations are exact to about 1e-12 s only, so its phase states disagree
+    # with the integration of its own jerks by J x 1e-12 in acceleration: a stiff jerk limit
+    # (J / A of 1e5 and more) showed acceleration jumps of 1e-7 A between phases. The pieces
+    # are therefore integrated exactly from the start state, and the last phase's jerk takes
+    # up the end acceleration (a change of relative size 1e-12).
+    a_last = aa + float(np.dot(durs[:-1], jerks[:-1]))
+    jerks[-1] = (ab - a_last) / durs[-1]
+    cfs = np.empty((len(durs), 4))
+    p, v, a = pa, va, aa
+    for k, (t, j) in enumerate(zip(durs, jerks)):
+        cfs[k] = (p, v, a / 2.0, j / 6.0)
+        p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
+    # What is left of the position miss: a linear correction in time puts the end exactly on
+    # the target (it adds delta/T to the velocity, a few 1e-10, and leaves acceleration and
+    # jerk unchanged).
+    delta = pb - p
+    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+    cfs[:, 0] += delta * starts / total
+    cfs[:, 1] += delta / total
+    return durs, cfs, total
