@@ -11,9 +11,8 @@ via-point (each stretch a synchronised multi-DoF rest-to-rest move under v, a, j
 import time
 
 import numpy as np
+from puma import VIA, A, J, V, limits
 from ruckig import InputParameter, Result, Ruckig, Trajectory
-
-from puma import A, J, V, VIA, limits
 
 from planner import Problem, plan
 from planner.refine import available

@@ -28,12 +28,11 @@ import time
 
 import numpy as np
 import pinocchio as pin
+import puma
 
 from planner import dynamics
 from planner.plan import plan
-from planner.problem import Limits, Problem
-import puma
-
+from planner.problem import Problem
 from planner.robots import load_model
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

@@ -38,7 +38,7 @@ REPEATS = 3 if args.quick else 20
 SIZES = {10: 3, 100: 1} if args.quick else {10: 5, 100: 3, 1000: 1}  # n -> repeats
 DENSE = 200_001  # samples for the sampled limit check
 
-from puma import A, J, V, VIA  # noqa: E402  (the report's case, shared by the bench scripts)
+from puma import VIA, A, J, V  # noqa: E402  (the report's case, shared by the bench scripts)
 
 
 def make_problem(via, mode="constrained", search=True):

@@ -17,8 +17,7 @@ import time
 import numpy as np
 from puma import VIA, limits
 
-from planner import Problem, plan
-from planner import refine
+from planner import Problem, plan, refine
 from planner.verify import verify
 
 OPTIMUM = {"C1": 13.151, "C2": 16.032}

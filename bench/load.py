@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import ipaddress
 import json
 import os
@@ -133,10 +134,8 @@ async def run_load(url: str, body: bytes, clients: int, total: int, duration: fl
                     stats["peak_waiting"] = max(stats["peak_waiting"], h.get("plans_waiting", 0))
                 except httpx.HTTPError as exc:
                     stats["errors"]["health " + type(exc).__name__] += 1
-                try:
+                with contextlib.suppress(asyncio.TimeoutError):
                     await asyncio.wait_for(done.wait(), 0.5)
-                except asyncio.TimeoutError:
-                    pass
 
         done = asyncio.Event()
         watcher = asyncio.create_task(watch_health(done))

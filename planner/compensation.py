@@ -21,8 +21,17 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .connection import (Connection, min_time, min_time1, next_feasible, next_feasible1, next_feasible_vec,
-                         position_ranges_kernel, profile, profiles_kernel)
+from .connection import (
+    Connection,
+    min_time,
+    min_time1,
+    next_feasible,
+    next_feasible1,
+    next_feasible_vec,
+    position_ranges_kernel,
+    profile,
+    profiles_kernel,
+)
 from .pairs import PairSet
 
 

@@ -85,9 +85,9 @@ def is_feasible(T, pa, va, pb, vb, V, A, rtol=1e-9):
     T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
     D = pb - pa
     scale = rtol * (np.abs(D) + V * np.maximum(T, 0.0) + 1e-300) + 1e-13
-    ok = T >= np.abs(vb - va) / A - rtol * np.maximum(T, 1e-300) - 1e-15
+    ok = np.abs(vb - va) / A - rtol * np.maximum(T, 1e-300) - 1e-15 <= T
     Tc = np.maximum(T, np.abs(vb - va) / A)
-    return ok & (_dmin(Tc, va, vb, V, A) <= D + scale) & (D <= _dmax(Tc, va, vb, V, A) + scale)
+    return ok & (_dmin(Tc, va, vb, V, A) <= D + scale) & (_dmax(Tc, va, vb, V, A) + scale >= D)
 
 
 def next_feasible(T, pa, va, pb, vb, V, A) -> float:
@@ -284,10 +284,10 @@ def is_feasible1(T, pa, va, pb, vb, V, A):
     D = pb - pa
     scale = rtol * (abs(D) + V * max(T, 0.0) + 1e-300) + 1e-13
     T0 = abs(vb - va) / A
-    if not T >= T0 - rtol * max(T, 1e-300) - 1e-15:
+    if not T0 - rtol * max(T, 1e-300) - 1e-15 <= T:
         return False
     Tc = max(T, T0)
-    return (-dmax1(Tc, -va, -vb, V, A) <= D + scale) and (D <= dmax1(Tc, va, vb, V, A) + scale)
+    return (-dmax1(Tc, -va, -vb, V, A) <= D + scale) and (dmax1(Tc, va, vb, V, A) + scale >= D)
 
 
 @njit(cache=True, inline="always")
@@ -467,7 +467,7 @@ def position_ranges_kernel(durs, coeffs, count):
                 a, b = _pymin(_pymin(a, c0), e), _pymax(_pymax(b, c0), e)
                 if c2 != 0.0:
                     ts = -c1 / (2 * c2)
-                    if 0.0 < ts and ts < d:
+                    if ts > 0.0 and ts < d:
                         x = c0 + c1 * ts + c2 * ts * ts
                         a, b = _pymin(a, x), _pymax(b, x)
             lo[k, j], hi[k, j] = a, b

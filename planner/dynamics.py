@@ -23,7 +23,8 @@ of the model (its gravity, say): :func:`joint_torques` builds a fresh one per ca
 
 from __future__ import annotations
 
-from typing import NamedTuple, Sequence
+from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin

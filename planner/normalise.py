@@ -38,7 +38,7 @@ class Scales:
         return self.time == 1.0 and bool(np.all(self.position == 1.0))
 
     @classmethod
-    def of(cls, problem: Problem, time_estimate: float) -> "Scales":
+    def of(cls, problem: Problem, time_estimate: float) -> Scales:
         if problem.dynamics:
             return cls(np.ones(problem.N), 1.0)
         R = np.ptp(problem.via_points, axis=0)

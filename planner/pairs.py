@@ -47,7 +47,7 @@ class PairSet:
         a[n - 1] = 0.0
         return a
 
-    def select(self, mask, other: "PairSet") -> "PairSet":
+    def select(self, mask, other: PairSet) -> PairSet:
         """Take ``other``'s pair where mask (n, K) is True."""
         out = {}
         for f in fields(self):

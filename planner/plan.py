@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import logging
 import time
-from functools import lru_cache
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import numpy as np
 
+from . import refine as refinement
 from .bounds import va_lower_bound, vaj_lower_bound
 from .compensation import ConnectionTable, Timing, build_connections, out_of_bounds, synchronise
 from .compensation_c2 import build_connections_c2, synchronise_c2
@@ -25,10 +26,9 @@ from .connection_c2 import NoConnection
 from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
 from .layout import ClampedSpline, knot_positions, knot_times
-from .pairs import PairSet
 from .normalise import Scales
+from .pairs import PairSet
 from .problem import Problem
-from . import refine as refinement
 from .refine import RefineReport
 from .resolution import representable, stop_and_go_time
 from .scaling import scale_factor

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from .connection import min_time, min_time1, next_feasible1
 from .compensation import constrained_total
+from .connection import min_time, min_time1, next_feasible1
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet, build_pair_rows, pair_coeffs, stop_pairs
 

@@ -14,7 +14,7 @@ import sys
 
 from pydantic import ValidationError
 
-from planner.cli import error_text, add_plan_arguments, cmd_plan
+from planner.cli import add_plan_arguments, cmd_plan, error_text
 from planner.errors import PlannerError
 from planner.schema import PlanRequest, PlanResponse, plan_request
 

@@ -9,8 +9,7 @@ from hypothesis import strategies as st
 
 from planner import InvalidProblem, Limits, PlannerError, Problem, SearchOptions, plan, verify
 from planner.bounds import vaj_lower_bound
-from planner.robots import PUMA600
-from planner.robots import puma_dh
+from planner.robots import PUMA600, puma_dh
 from tests.conftest import PUMA_VIA_DEG
 
 VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG

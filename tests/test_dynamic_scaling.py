@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 
 from planner import InfeasibleProblem, Limits, Problem, plan
-from planner.robots import get_robot
+from planner.robots import get_robot, puma_dh
 from planner.schema import PlanRequest, plan_request
-from planner.robots import puma_dh
 from tests.conftest import PUMA_VIA_DEG
 
 PUMA = get_robot("puma600")

@@ -11,10 +11,18 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import PUMA_VIA_DEG
-from planner.dynamics import (Dynamics, check_holdable, gravity_torques, joint_torques, required_scale,
-                              scaled_torques, torque_profile, torque_ratios)
+
+from planner.dynamics import (
+    Dynamics,
+    check_holdable,
+    gravity_torques,
+    joint_torques,
+    required_scale,
+    scaled_torques,
+    torque_profile,
+    torque_ratios,
+)
 from planner.errors import InfeasibleProblem, InvalidProblem
 from planner.robots import PUMA600, get_robot, load_model, puma_dh
 

@@ -11,15 +11,22 @@ import copy
 
 import numpy as np
 import pytest
+from conftest import (
+    PUMA_ACCELERATION_DEG,
+    PUMA_VELOCITY_DEG,
+    PUMA_VIA_DEG,
+    assert_verified,
+    limits,
+    plan_verified,
+    problem,
+    puma_limits,
+)
 
 from planner.bounds import rest_to_rest_time, va_lower_bound
 from planner.errors import InfeasibleProblem, InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.problem import Limits, Problem, SearchOptions
 from planner.verify import verify
-
-from conftest import (PUMA_ACCELERATION_DEG, PUMA_VELOCITY_DEG, PUMA_VIA_DEG, assert_verified, limits,
-                      plan_verified, problem, puma_limits)
 
 MODES = ("constrained", "unconstrained")
 
@@ -273,14 +280,14 @@ def test_via_points_on_both_position_bounds_give_a_verified_plan_within_the_boun
     # the middle via-point sits on the upper bound: the joint must not overshoot it
     p = plan_verified(problem([[0.0], [1.0], [0.0]], mode=mode, lower=0.0, upper=1.0))
     lo, hi = p.verification.position_range[0]
-    assert 0.0 - 1e-12 <= lo and hi <= 1.0 + 1e-12
+    assert lo >= 0.0 - 1e-12 and hi <= 1.0 + 1e-12
 
 
 @pytest.mark.parametrize("mode", MODES)
 def test_monotone_move_through_a_bound_at_the_end_stays_within_the_bounds(mode):
     p = plan_verified(problem([[-1.0], [0.0], [0.5], [1.0]], mode=mode, lower=-1.0, upper=1.0))
     lo, hi = p.verification.position_range[0]
-    assert -1.0 - 1e-12 <= lo and hi <= 1.0 + 1e-12
+    assert lo >= -1.0 - 1e-12 and hi <= 1.0 + 1e-12
 
 
 def test_puma_via_points_pushed_onto_the_joint_ranges_give_a_verified_plan():

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import assert_verified
 from hypothesis import HealthCheck, assume, event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -21,8 +22,6 @@ from hypothesis.extra import numpy as hnp
 from planner.errors import InfeasibleProblem, InvalidProblem
 from planner.plan import plan
 from planner.problem import Limits, Problem, SearchOptions
-
-from conftest import assert_verified
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 

@@ -27,6 +27,8 @@ import copy
 
 import numpy as np
 import pytest
+from conftest import PUMA_VIA_DEG, assert_verified, limits, puma_limits, puma_problem
+from conftest import plan_verified as planned
 from hypothesis import HealthCheck, event, given, note, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -35,12 +37,10 @@ import planner.refine as refine_mod
 from planner.errors import InfeasibleProblem, InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.problem import Limits, Problem
-from planner.robots import puma_dh
 from planner.refine import RefineReport, dilate, solve
+from planner.robots import puma_dh
 from planner.schema import PUMA_EXAMPLE, PlanRequest, RefineModel, plan_request
 from planner.verify import verify
-
-from conftest import PUMA_VIA_DEG, assert_verified, limits, plan_verified as planned, puma_limits, puma_problem
 
 needs_casadi = pytest.mark.skipif(not refine_mod.available(), reason="the optional 'refine' extra (casadi) is missing")
 

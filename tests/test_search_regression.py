@@ -13,8 +13,8 @@ Every plan also goes through the verifier.
 
 import numpy as np
 import pytest
-
 from conftest import plan_verified, puma_problem
+
 from planner.problem import Limits, Problem, SearchOptions
 
 RTOL = 1e-9

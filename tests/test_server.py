@@ -27,8 +27,8 @@ import pytest
 from planner.robots import get_robot, puma_dh
 from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
 from server import Settings
-from tests.browser import app_with_client, running_service
 from server.services import planning
+from tests.browser import app_with_client, running_service
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -554,9 +554,8 @@ def test_uvicorn_health_answers_while_a_slow_plan_runs(http, server):
 
 
 def test_uvicorn_time_budget_from_the_environment_gives_503():
-    with running_server(plan_time_budget=0.001) as base:
-        with httpx.Client(base_url=base, timeout=60, trust_env=False) as c:
-            resp = c.post("/plan", json=PUMA_EXAMPLE)
-            assert resp.status_code == 503
-            assert "0.001 s" in resp.json()["detail"]
-            assert c.get("/health").json()["status"] == "ok"
+    with running_server(plan_time_budget=0.001) as base, httpx.Client(base_url=base, timeout=60, trust_env=False) as c:
+        resp = c.post("/plan", json=PUMA_EXAMPLE)
+        assert resp.status_code == 503
+        assert "0.001 s" in resp.json()["detail"]
+        assert c.get("/health").json()["status"] == "ok"

@@ -15,8 +15,20 @@ import time
 
 import httpx
 import pytest
-from browser import (ARTIFACTS, ROOT, VIEWPORT, changed_fraction, crop, free_port, link_colour_pixels,
-                     running_service, screenshot, shows_the_arm, wait_for_the_arm, wait_for_viser)
+from browser import (
+    ARTIFACTS,
+    ROOT,
+    VIEWPORT,
+    changed_fraction,
+    crop,
+    free_port,
+    link_colour_pixels,
+    running_service,
+    screenshot,
+    shows_the_arm,
+    wait_for_the_arm,
+    wait_for_viser,
+)
 
 from planner.schema import PUMA_EXAMPLE
 
@@ -157,7 +169,7 @@ def test_ocqs_view_shows_a_saved_response(exported, browser, tmp_path):
     saved = tmp_path / "plan.json"
     saved.write_text(run.stdout)
     port = free_port()
-    proc = subprocess.Popen([sys.executable, "-m", "planner", "view", str(saved), "--port", str(port)], cwd=ROOT,
+    proc = subprocess.Popen([sys.executable, "-m", "server", "view", str(saved), "--port", str(port)], cwd=ROOT,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     page = browser.new_page(viewport=VIEWPORT)
     try:

@@ -12,7 +12,7 @@ the grid (z = 0); the same lift is applied to the flange positions of the plans.
 from __future__ import annotations
 
 from contextlib import ExitStack
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from pathlib import Path
 
@@ -37,7 +37,7 @@ def urdf_path(robot: str) -> Path:
     raise ValueError(f"the viewer has no URDF for robot {robot!r}")
 
 
-@lru_cache(maxsize=None)
+@cache
 def load_urdf(robot: str) -> yourdfpy.URDF:
     path = urdf_path(robot)
     # .../share/example-robot-data/robots/<pkg>/urdf/<file>: package://example-robot-data/... is under share/.

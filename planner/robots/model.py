@@ -15,7 +15,7 @@ explicitly (``data = model.createData()``); this module keeps no data objects.
 
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 from importlib import resources
 from pathlib import Path
 
@@ -84,7 +84,7 @@ def load_model(name: str, payload: bool = False):
     return pin.Model(_cached_model(name, bool(payload)))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cached_model(name: str, payload: bool):
     import pinocchio as pin
 

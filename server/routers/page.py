@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import json
 
-import static
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse
+
+import static
 
 from ..deps import StoreDep, ViewerDep
 

@@ -17,6 +17,7 @@ has no per-call timeout and no bound on how many requests wait for it. Here
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import queue
 import threading
 import time
@@ -126,10 +127,8 @@ class PlanningPool:
 
     @staticmethod
     def _call_soon(loop: asyncio.AbstractEventLoop, cb: Callable[[], None]) -> None:
-        try:
+        with contextlib.suppress(RuntimeError):  # the loop has closed (shutdown): nobody waits any more
             loop.call_soon_threadsafe(cb)
-        except RuntimeError:  # the loop has closed (shutdown): nobody waits for the slot any more
-            pass
 
     def shutdown(self) -> None:
         """Let the threads end after their current plan; nothing waits for them."""
