@@ -1,13 +1,16 @@
 """Rigorous lower bounds on the total time, reported with every plan.
 
-Per joint, the via sequence is split at its reversals into monotone stretches. A C1
-trajectory through the via values in order, starting and ending at rest, has an instant
-of zero velocity beyond each reversal value, in order (take the extreme of the position
-between the previous such instant and the next reversal's via time: it is interior, so the
-velocity vanishes there). Between two such instants the joint moves from rest to rest over
-at least the stretch's length, which takes at least the rest-to-rest time under |v| <= V,
-|a| <= A (closed form below). The sum over stretches bounds the joint; the maximum over
-joints bounds any trajectory through these via-points, in either mode.
+Per joint, the via sequence is split at its reversals into monotone stretches. A trajectory
+through the via values in order, starting and ending at rest, has an instant of zero
+velocity beyond each reversal value, in order (take the extreme of the position between the
+previous such instant and the next reversal's via time: it is interior, so the velocity
+vanishes there). Between two such instants the joint travels at least the stretch's length
+and starts and ends at zero velocity. C1 (|v| <= V, |a| <= A): that takes at least the
+rest-to-rest time (closed form below). C2 (also |jerk| <= J, the acceleration continuous,
+zero at the plan's start and end): at least :func:`stretch_time_c2`, the exact minimum
+time of such a stretch, proved in docs/ALGORITHM.md ("Lower bound"). The sum over stretches
+bounds the joint; the maximum over joints bounds any trajectory through these via-points,
+in either mode.
 """
 
 from __future__ import annotations
@@ -43,76 +46,110 @@ def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
     return out
 
 
+# The C2 bound's result is lowered by this much (relative): a thousand times the rounding
+# error of its closed forms (a test checks them against 50-digit arithmetic).
+MARGIN = 1e-12
+
+
+def _rise_from_rest(w):
+    """Duration and displacement of the fastest rise from rest (v = a = 0) to v = w with
+    a = 0, in units A = J = 1: a ramps up at J, holds A, ramps down at J (S-curve)."""
+    t = np.where(w <= 1.0, 2.0 * np.sqrt(w), w + 1.0)
+    return t, 0.5 * w * t  # point-symmetric about its midpoint: covers w t / 2
+
+
+def _rise_free(w):
+    """The same from v = 0 with the acceleration free (it starts at min(A, sqrt(2 w J)) and
+    ramps down at J, holding A first when w > A^2 / 2J), units A = J = 1."""
+    tri = w <= 0.5
+    t = np.where(tri, np.sqrt(2.0 * w), w + 0.5)
+    return t, np.where(tri, (2.0 / 3.0) * w * t, 0.5 * w * w + 0.5 * w - 1.0 / 24.0)
+
+
+def _phases(w, k):
+    """Total duration and displacement of the two phases of a stretch with peak velocity w
+    and no cruise, k of its two ends with a = 0 (the others free), units A = J = 1."""
+    ts, ds = _rise_from_rest(w)
+    tf, df = _rise_free(w)
+    return k * ts + (2 - k) * tf, k * ds + (2 - k) * df
+
+
+def _peak(delta, k):
+    """The peak velocity w at which the two phases cover exactly delta (units A = J = 1):
+    the inverse of ``_phases(w, k)[1]``, which increases with w. Closed form, except with
+    one end at rest and one free for w in (1/2, 1): there a bisection, whose lower end is
+    returned (a peak not above the true one, so a time not above the true one)."""
+    delta, k = np.broadcast_arrays(np.asarray(delta, float), k)
+    w = np.empty(delta.shape)
+    # both ends free: (4/3) sqrt(2) w^1.5 up to w = 1/2 (delta = 2/3), then w^2 + w - 1/12
+    # both at rest: 2 w^1.5 up to w = 1 (delta = 2), then w^2 + w
+    # one of each: (1 + 2 sqrt(2) / 3) w^1.5 up to w = 1/2, a mixed piece up to w = 1
+    # (delta = 47/24), then w^2 + w - 1/24
+    coef = np.select([k == 0, k == 2], [4.0 * np.sqrt(2.0) / 3.0, 2.0], 1.0 + 2.0 * np.sqrt(2.0) / 3.0)
+    d_low = np.select([k == 0, k == 2], [2.0 / 3.0, 2.0], 0.5 ** 1.5 + 1.0 / 3.0)
+    d_high = np.select([k == 0, k == 2], [2.0 / 3.0, 2.0], 47.0 / 24.0)
+    const = np.select([k == 0, k == 2], [1.0 / 12.0, 0.0], 1.0 / 24.0)
+    low, high = delta <= d_low, delta >= d_high
+    w[low] = (delta[low] / coef[low]) ** (2.0 / 3.0)
+    c = delta[high] + const[high]
+    w[high] = 2.0 * c / (1.0 + np.sqrt(1.0 + 4.0 * c))  # the root of w^2 + w - c, no cancellation
+    mid = ~(low | high)
+    if mid.any():  # s = sqrt(w) in [1/sqrt(2), 1]: s^3 + s^4 / 2 + s^2 / 2 - 1/24 = delta
+        dm = delta[mid]
+        lo, hi = np.full(dm.shape, np.sqrt(0.5)), np.ones(dm.shape)
+        for _ in range(60):
+            s = 0.5 * (lo + hi)
+            below = s * s * s + 0.5 * s ** 4 + 0.5 * s * s - 1.0 / 24.0 < dm
+            lo, hi = np.where(below, s, lo), np.where(below, hi, s)
+        w[mid] = lo * lo
+    return w
+
+
+def stretch_time_c2(d, V, A, J, rest_ends):
+    """Minimum time (s) of a stretch: travel at least d, from zero velocity to zero velocity,
+    under |v| <= V, |a| <= A, |jerk| <= J, with the acceleration zero at ``rest_ends`` (0, 1
+    or 2) of its two ends and free at the others. Exact, closed form (docs/ALGORITHM.md):
+    with w the peak velocity, the stretch takes at least the fastest rise to w at each end
+    plus a cruise at w for the rest; the minimum over w is at the w whose rises alone cover
+    d, or at V with a cruise. Vectorised over all arguments."""
+    d, V, A, J, k = np.broadcast_arrays(*(np.asarray(x, float) for x in (d, V, A, J, rest_ends)))
+    t0, v0, x0 = A / J, A * A / J, A ** 3 / (J * J)  # units of time, velocity and distance
+    delta, nu = np.abs(d) / x0, V / v0
+    t_nu, d_nu = _phases(nu, k)
+    cruise = delta >= d_nu
+    w = _peak(np.where(cruise, 0.0, delta), k)
+    t_w = _phases(w, k)[0]
+    tau = np.where(cruise, t_nu + (delta - d_nu) / nu, t_w)
+    return np.where(delta > 0, tau * t0, 0.0)
+
+
 def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     """Per-joint lower bound (N,) under velocity, acceleration and jerk limits (C2 mode).
 
-    The same monotone stretches as :func:`va_lower_bound`, each from rest to rest, but the
-    acceleration at a reversal is free except for its sign: at a maximum of the position it
-    is <= 0, at a minimum >= 0 (the start and the end are at rest with zero acceleration).
-    Each stretch's time-optimal jerk-limited profile (Ruckig) is minimised over those
-    accelerations: a grid of 11 values per end (those from which the velocity limit cannot
-    be kept under the jerk limit excluded), the extremes (+-A, the joint already
-    decelerating into the reversal and accelerating out of it) included, then a bounded
-    Nelder-Mead polish from the three best grid points (the minimum can lie between grid
-    points: a test found a stretch 0.6 % below its grid minimum). The stretches do not
-    interact, since one acceleration at a reversal suits both its stretches. Setting the
-    reversal accelerations to zero instead would not give a lower bound. The minimisation
-    is numerical: a local polish, not a proof of the global minimum (docs/ALGORITHM.md).
+    The same monotone stretches as :func:`va_lower_bound`; each takes at least
+    :func:`stretch_time_c2` with the acceleration zero at the plan's start and end and free
+    at every reversal (its sign there dropped). A theorem, in closed form: no search, no
+    optimiser. The sum is lowered by ``MARGIN`` against rounding.
     """
-    from .connection_c2 import NoConnection, min_time_c2
-
-    def t_opt(*args):
-        try:
-            return min_time_c2(*args)
-        except NoConnection:  # that acceleration at rest cannot be held within |v| <= V
-            return np.inf
-
     via = np.asarray(via, float)
-    grid = np.linspace(0.0, 1.0, 11)
-    out = np.zeros(via.shape[1])
-    for j in range(via.shape[1]):
+    N = via.shape[1]
+    d, k, joint = [], [], []
+    for j in range(N):
         e = turning_values(via[:, j])
-        V, A, J = float(vlim[j]), float(alim[j]), float(jlim[j])
-        for i in range(len(e) - 1):
-            d = np.sign(e[i + 1] - e[i])
-            free0, free1 = i > 0, i < len(e) - 2  # the start and the end are at rest, a = 0
-
-            def f(x, e0=e[i], e1=e[i + 1], d=d, free0=free0, free1=free1):
-                x = np.clip(x, 0.0, 1.0)
-                f0 = x[0] if free0 else 0.0
-                f1 = x[-1] if free1 else 0.0
-                return t_opt(e0, 0.0, f0 * d * A, e1, 0.0, -f1 * d * A, V, A, J)
-
-            dims = int(free0) + int(free1)
-            out[j] += _minimise(f, dims, grid)
-    return out
-
-
-def _minimise(f, dims: int, grid) -> float:
-    """min of f over [0, 1]^dims: the grid's best, polished by bounded Nelder-Mead from
-    its three best points."""
-    if dims == 0:
-        return float(f(np.zeros(1)))
-    from scipy.optimize import minimize
-
-    pts = np.array(np.meshgrid(*[grid] * dims, indexing="ij")).reshape(dims, -1).T
-    vals = np.array([f(p) for p in pts])
-    best = float(vals.min())
-    for k in np.argsort(vals)[:3]:
-        if not np.isfinite(vals[k]):
-            break
-        r = minimize(f, pts[k], method="Nelder-Mead", bounds=[(0.0, 1.0)] * dims,
-                     options={"xatol": 1e-6, "fatol": 1e-9, "initial_simplex": _simplex(pts[k], 0.05)})
-        best = min(best, float(r.fun))
-    return best
-
-
-def _simplex(x0, step):
-    """A start simplex inside [0, 1]^n around x0."""
-    n = len(x0)
-    s = [np.array(x0, float)]
-    for i in range(n):
-        p = np.array(x0, float)
-        p[i] = p[i] + step if p[i] + step <= 1.0 else p[i] - step
-        s.append(p)
-    return np.array(s)
+        m = len(e) - 1
+        if m < 1:
+            continue
+        d.append(np.abs(np.diff(e)))
+        r = np.zeros(m)
+        r[0] += 1.0  # the start: a = 0
+        r[-1] += 1.0  # the end: a = 0
+        k.append(r)
+        joint.append(np.full(m, j))
+    out = np.zeros(N)
+    if not d:
+        return out
+    joint = np.concatenate(joint)
+    V, A, J = (np.asarray(x, float)[joint] for x in (vlim, alim, jlim))
+    t = stretch_time_c2(np.concatenate(d), V, A, J, np.concatenate(k))
+    out += np.bincount(joint, weights=t, minlength=N)
+    return out * (1.0 - MARGIN)
