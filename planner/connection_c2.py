@@ -220,10 +220,13 @@ def profile_c2(T, pa, va, aa, pb, vb, ab, V, A, J):
     # Ruckig's phase durations are exact to about 1e-12 s only, so its phase states disagree
     # with the integration of its own jerks by J x 1e-12 in acceleration: a stiff jerk limit
     # (J / A of 1e5 and more) showed acceleration jumps of 1e-7 A between phases. The pieces
-    # are therefore integrated exactly from the start state, and the last phase's jerk takes
-    # up the end acceleration (a change of relative size 1e-12).
-    a_last = aa + float(np.dot(durs[:-1], jerks[:-1]))
-    jerks[-1] = (ab - a_last) / durs[-1]
+    # are therefore integrated exactly from the start state, and the longest phase of
+    # non-zero jerk takes up the end acceleration (its jerk changes by about 1e-12 / its
+    # duration, relative; a short last phase would have changed by far more).
+    ramps = np.flatnonzero(jerks != 0.0)
+    if len(ramps):
+        i = int(ramps[np.argmax(durs[ramps])])
+        jerks[i] += (ab - (aa + float(np.dot(durs, jerks)))) / durs[i]
     cfs = np.empty((len(durs), 4))
     p, v, a = pa, va, aa
     for k, (t, j) in enumerate(zip(durs, jerks)):

@@ -26,7 +26,7 @@ from .connection_c2 import NoConnection
 from .dynamic_scaling import DynamicsReport, torque_scaling
 from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
 from .layout import ClampedSpline, knot_positions, knot_times
-from .normalise import Scales
+from .normalise import Scales, rounded_input
 from .pairs import PairSet
 from .problem import Problem
 from .refine import RefineReport
@@ -202,13 +202,11 @@ def plan(problem: Problem) -> Plan:
         raise InvalidProblem(refinement.MISSING, field="refine")
     try:
         t_start = time.perf_counter()
-        lim = problem.limits
-        estimate = stop_and_go_time(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
-        scales = Scales.of(problem, estimate)
-        if scales.identity:
-            return _plan_within_resolution(problem, t_start)
-        return _in_original_units(_plan_within_resolution(scales.problem(problem), t_start), scales, problem,
-                                  t_start)
+        inner = rounded_input(problem)
+        lim = inner.limits
+        scales = Scales.of(inner, stop_and_go_time(inner.via_points, lim.velocity, lim.acceleration, lim.jerk))
+        work = inner if scales.identity else scales.problem(inner)
+        return _judged(_plan_within_resolution(work, t_start), scales, problem, t_start)
     except PlannerError:
         raise
     except Exception as exc:  # a bug: named, logged and answered as an error of the planner
@@ -217,23 +215,25 @@ def plan(problem: Problem) -> Plan:
                             f"please report it with the request") from exc
 
 
-def _in_original_units(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Plan:
-    """A plan of the scaled problem (planner.normalise) as a plan of ``problem``: the
-    trajectory and every time of the report mapped back, the bounds and the verification
-    computed again in the original units."""
+def _judged(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Plan:
+    """The plan of the planner's own problem (planner.normalise: rounded input, scaled units)
+    as a plan of the user's ``problem``: the trajectory and every time of the report mapped
+    back, verified against the user's numbers, with the user's lower bounds."""
     tau = scales.time
-    traj = scales.trajectory(inner.trajectory)
-    rows = [replace(r, assumed_time=r.assumed_time * tau, initial_time=r.initial_time * tau,
-                    minimized_time=r.minimized_time * tau, compensated_time=r.compensated_time * tau)
-            for r in inner.per_joint]
-    refined = inner.refine
-    if refined is not None:
-        refined = replace(refined, ocqs_time=refined.ocqs_time * tau, refined_time=refined.refined_time * tau,
-                          gain=refined.gain * tau)
+    traj, rows, refined = inner.trajectory, inner.per_joint, inner.refine
+    if not scales.identity:
+        traj = scales.trajectory(traj)
+        rows = [replace(r, assumed_time=r.assumed_time * tau, initial_time=r.initial_time * tau,
+                        minimized_time=r.minimized_time * tau, compensated_time=r.compensated_time * tau)
+                for r in rows]
+        if refined is not None:
+            refined = replace(refined, ocqs_time=refined.ocqs_time * tau, refined_time=refined.refined_time * tau,
+                              gain=refined.gain * tau)
     lb = lower_bounds(problem)
+    check = verify(traj, problem)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(problem, traj, verify(traj, problem), rows, float(lb.max()), lb, inner.intervals * tau, ms,
-                inner.notes, dynamics=inner.dynamics, refine=refined)
+    return Plan(problem, traj, check, rows, float(lb.max()), lb, inner.intervals * tau, ms, inner.notes,
+                dynamics=inner.dynamics, refine=refined)
 
 
 def lower_bounds(problem: Problem) -> np.ndarray:
@@ -266,7 +266,8 @@ def _plan_within_resolution(problem: Problem, t_start: float) -> Plan:
 
 
 def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
-    """One planning run with the planner's limits of ``work``; verified against ``problem``."""
+    """One planning run with the planner's limits of ``work``; the verification is left to
+    :func:`_judged` (the plan is in the planner's units here)."""
     user = problem
     problem = work
     lim = problem.limits
@@ -344,7 +345,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
         traj, refined = refine_plan(problem, via, keep, index, traj,
                                     problem_dynamics(problem) if problem.dynamics else None,
                                     lower_bound=float(lb_joint.max()))
-    check = verify(traj, user)
+    check = None  # judged in the user's units and numbers (_judged)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
     return Plan(user, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, notes, dynamics=dyn_report,
