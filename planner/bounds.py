@@ -46,9 +46,11 @@ def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
     return out
 
 
-# The C2 bound's result is lowered by this much (relative): a thousand times the rounding
-# error of its closed forms (a test checks them against 50-digit arithmetic).
-MARGIN = 1e-12
+# The C2 bound's result is lowered by this much (relative): 1e-12 against rounding (a
+# thousand times that of its closed forms, which a test checks against 50-digit arithmetic)
+# and the verifier's limit tolerance of 1e-9: a trajectory within (1 + e) times the limits,
+# slowed by 1 + e, is within them, so it takes at least 1 / (1 + e) times the bound.
+MARGIN = 1e-9 + 1e-12
 
 
 def _rise_from_rest(w):
@@ -129,7 +131,8 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     The same monotone stretches as :func:`va_lower_bound`; each takes at least
     :func:`stretch_time_c2` with the acceleration zero at the plan's start and end and free
     at every reversal (its sign there dropped). A theorem, in closed form: no search, no
-    optimiser. The sum is lowered by ``MARGIN`` against rounding.
+    optimiser. The sum is lowered by ``MARGIN``, against rounding and so that it holds for
+    every plan within the verifier's limit tolerance.
     """
     via = np.asarray(via, float)
     N = via.shape[1]

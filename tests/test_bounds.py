@@ -18,9 +18,11 @@ from planner.connection_c2 import NoConnection, min_time_c2
 from planner.errors import PlannerError
 from planner.problem import Limits, Problem, SearchOptions
 
-# A verified plan may sit below the bound by what the verifier's tolerances allow (limits to
-# 1 + 1e-9, acceleration jumps and end accelerations to 1e-7 A); far less than this.
-SLACK = 1e-6
+
+def test_the_margin_covers_the_verifiers_limit_tolerance():
+    from planner.verify import LIMIT_RTOL
+
+    assert MARGIN >= LIMIT_RTOL + 1e-12
 
 HYP = dict(deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -164,7 +166,7 @@ def test_the_case_whose_old_bound_was_above_a_verified_plan():
     # stretch 0 -> 1 (rest, then free): peak w with (1 + 2 sqrt(2) / 3) w^1.5 = 1 in 3.414 sqrt(w);
     # stretch 1 -> -1 (free, then rest): V reached, 2 + 1 + sqrt(2) / 3 s
     w = (1.0 / (1.0 + 2.0 * np.sqrt(2.0) / 3.0)) ** (2.0 / 3.0)
-    assert p.lower_bound == pytest.approx((2.0 + np.sqrt(2.0)) * np.sqrt(w) + 3.0 + np.sqrt(2.0) / 3.0, rel=1e-12)
+    assert p.lower_bound == pytest.approx((2.0 + np.sqrt(2.0)) * np.sqrt(w) + 3.0 + np.sqrt(2.0) / 3.0, rel=2 * MARGIN)
     # A does not matter once A^2 / 2J exceeds V; lowering it to 1 raises the bound
     b = {A: vaj_lower_bound(via, np.ones(6), np.full(6, A), np.ones(6))[0] for A in (1.0, 10.0, 100.0)}
     assert b[100.0] == pytest.approx(b[10.0], rel=1e-14) and b[1.0] > b[10.0]
@@ -206,7 +208,7 @@ def test_between_the_v_a_bound_and_stopping_at_every_reversal():
     for _ in range(60):
         via, V, A, J = _random_joint_data(rng, int(rng.integers(2, 9)), int(rng.integers(1, 4)))
         b = vaj_lower_bound(via, V, A, J)
-        assert np.all(b >= va_lower_bound(via, V, A) * (1 - 1e-12))
+        assert np.all(b >= va_lower_bound(via, V, A) * (1 - MARGIN) * (1 - 1e-12))
         for j in range(via.shape[1]):
             steps = np.abs(np.diff(turning_values(via[:, j])))
             if len(steps) == 0:
@@ -254,10 +256,13 @@ def _check_plans(seeds):
                 except PlannerError:
                     continue
                 planned += 1
-                assert p.total_time >= p.lower_bound * (1 - SLACK), (seed, mode, refine, p.total_time, p.lower_bound)
+                # The margin covers the verifier's limit tolerance, so not even a plan at the
+                # optimum, within its limits to 1e-9, is below the bound. (Its tolerance for
+                # acceleration jumps, 1e-7 A, could in principle let one through.)
+                assert p.total_time >= p.lower_bound, (seed, mode, refine, p.total_time, p.lower_bound)
                 # each joint is at rest again at its last via instant (then it dwells)
                 ends = np.asarray(p.trajectory.via_times)[:, -1]
-                assert np.all(np.asarray(p.lower_bound_per_joint) <= ends * (1 + SLACK)), (seed, mode, refine)
+                assert np.all(np.asarray(p.lower_bound_per_joint) <= ends), (seed, mode, refine)
                 closest = min(closest, p.total_time / p.lower_bound)
     print(f"{planned} verified plans, the closest at 1 + {closest - 1:.3g} times its bound")
     assert planned >= len(seeds) * 2  # most problems are planned, not refused
