@@ -11,6 +11,7 @@ nothing but the planner: the application's ``ocqs`` command (``server.cli``: pla
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from collections.abc import Callable
@@ -35,7 +36,7 @@ def format_table(resp: PlanResponse) -> str:
     kind = "v+a+j" if resp.continuity == "C2" else "v+a"
     lines.append(f"lower bound  {rep.lower_bound:.3f} s ({kind}, rest-to-rest over monotone stretches); "
                  f"gap {rep.gap:.3f}")
-    worst = {k: max(v) for k, v in rep.checks.max_ratio.model_dump().items() if v}
+    worst = {k: max(v) for k, v in dataclasses.asdict(rep.checks.max_ratio).items() if v}
     lines.append("checks       " + ("ok" if rep.checks.ok else "FAILED") + "; max |x|/limit: " +
                  ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))
     for v in rep.checks.violations:

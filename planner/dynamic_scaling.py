@@ -23,9 +23,9 @@ says how much time the local scaling saved against it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass
 
 from . import poly
 from .pairs import PairSet
@@ -35,19 +35,27 @@ MARGIN = 1e-3  # relative: the factor is raised by this so that torque between s
 
 
 @dataclass
-class DynamicsReport:
-    iterations: int = 0
-    scaled_pairs: list[dict] = field(default_factory=list)  # {"pair": k, "factor": K*}
-    scaled_connections: list[dict] = field(default_factory=list)  # {"connection": k, "factor": K*}
-    unscaled_time: float = 0.0
-    global_scale: float = 1.0  # K* a global time scaling of the unscaled plan would need
-    global_time: float = 0.0  # the unscaled plan's time times global_scale
-    final_time: float = 0.0
-    fallback_global: bool = False
-    max_ratio: list[float] = field(default_factory=list)
+class ScaledSegment:
+    """A pair or a connection slowed by the dynamic scaling, and its factor K* (eq. 57)."""
 
-    def to_dict(self) -> dict:
-        return dict(vars(self))
+    factor: float
+    pair: int | None = None
+    connection: int | None = None
+
+
+@dataclass
+class DynamicsReport:
+    """Section III.7: what the dynamic scaling did (``report.dynamics``)."""
+
+    iterations: int = Field(0, description="rounds of local scaling")
+    scaled_pairs: list[ScaledSegment] = Field(default_factory=list)
+    scaled_connections: list[ScaledSegment] = Field(default_factory=list)
+    unscaled_time: float = Field(0.0, description="total time before the dynamic scaling (s)")
+    global_scale: float = Field(1.0, description="factor a global time scaling of that plan would need")
+    global_time: float = Field(0.0, description="total time a global time scaling would give (s)")
+    final_time: float = Field(0.0, description="total time after the local scaling (s)")
+    fallback_global: bool = Field(False, description="the local scaling gave up and the whole plan was slowed")
+    max_ratio: list[float] = Field(default_factory=list, description="per joint, max |torque| / limit")
 
 
 def scale_pairs(pairs: PairSet, factors: np.ndarray) -> PairSet:
@@ -120,6 +128,6 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
         rep.iterations = it + 1
     ps, timing, conns, traj = out
     rep.final_time = traj.total_time
-    rep.scaled_pairs = [{"pair": int(k), "factor": float(f)} for k, f in enumerate(pair_scale) if f > 1.0]
-    rep.scaled_connections = [{"connection": int(k), "factor": float(f)} for k, f in enumerate(conn_scale) if f > 1.0]
+    rep.scaled_pairs = [ScaledSegment(float(f), pair=int(k)) for k, f in enumerate(pair_scale) if f > 1.0]
+    rep.scaled_connections = [ScaledSegment(float(f), connection=int(k)) for k, f in enumerate(conn_scale) if f > 1.0]
     return out, rep

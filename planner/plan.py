@@ -17,6 +17,8 @@ from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from . import refine as refinement
 from .bounds import va_lower_bound, vaj_lower_bound
@@ -40,21 +42,18 @@ from .verify import Verification, verify
 log = logging.getLogger(__name__)
 
 
-@dataclass
+@pydantic_dataclass
 class JointReport:
-    """One row of Table 3."""
+    """One row of the report's Table 3 (``report.per_joint``)."""
 
-    assumed_time: float
-    initial_time: float
-    search_phases: int
-    searched_paths: int
-    minimized_time: float
-    compensated_time: float
-    vanished_intervals: int
-    stop_pairs: int
-
-    def to_dict(self):
-        return dict(vars(self))
+    assumed_time: float = Field(description="the assumed time: the intervals' total before the layout (s)")
+    initial_time: float = Field(description="the joint's own time with the first fit (s)")
+    search_phases: int = Field(description="search phases (section III.6)")
+    searched_paths: int = Field(description="searched paths (section III.6)")
+    minimized_time: float = Field(description="the joint's own time after the search (s)")
+    compensated_time: float = Field(description="the total time after the compensation (III.4), shared (s)")
+    vanished_intervals: int = Field(description="cubic intervals that vanished in the contraction (III.3)")
+    stop_pairs: int = Field(0, description="pairs at rest on their via-point")
 
 
 @dataclass

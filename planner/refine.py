@@ -24,8 +24,11 @@ import threading
 import time
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from .errors import InvalidProblem
 from .trajectory import Trajectory
@@ -41,24 +44,22 @@ _LOCK = threading.Lock()
 MAX_STEPS = 12000  # stretches x steps x joints; a larger problem keeps OCQS's plan (the reason says so)
 
 
-@dataclass
+@pydantic_dataclass
 class RefineReport:
-    """What the refinement did (``report.refine`` of the response)."""
+    """What the refinement did (``report.refine``, with ``refine: true``)."""
 
-    ocqs_time: float = 0.0
-    refined_time: float = 0.0
-    gain: float = 0.0  # s, OCQS's time minus the final one (0 when OCQS's plan is kept)
+    ocqs_time: float = Field(0.0, description="total time of the OCQS plan it started from (s)")
+    refined_time: float = Field(0.0, description="total time of the refined plan, kept or not (s); 0 if none was made")
+    gain: float = Field(0.0, description="seconds saved against the OCQS plan (0 when the OCQS plan is kept)")
     compute_ms: float = 0.0
-    steps: int = STEPS
+    steps: int = Field(STEPS, description="steps per stretch of the transcription")
     solver_status: str = ""
     iterations: int = 0
-    dilation: float = 1.0  # the time factor applied to the solver's answer (>= 1)
-    kept: str = "ocqs"  # "refined" or "ocqs": which plan the response carries
-    reason: str = ""  # why OCQS's plan was kept, when it was
-    torque_rounds: int = 0  # re-solves with lowered limits on stretches that broke a torque limit
-
-    def to_dict(self) -> dict:
-        return dict(vars(self))
+    dilation: float = Field(1.0, description="time factor (>= 1) applied to the solver's answer to meet every "
+                                             "limit exactly")
+    kept: Literal["refined", "ocqs"] = Field("ocqs", description="which plan the response carries")
+    reason: str = Field("", description="why the OCQS plan was kept, when it was")
+    torque_rounds: int = Field(0, description="re-solves with lowered limits on stretches over a torque limit")
 
 
 MISSING = "refinement needs the optional 'refine' extra (casadi with IPOPT): pip install 'ocqs[refine]'"
@@ -415,8 +416,8 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     verified of the two plans.
 
     ``via`` are the merged rows (``keep`` marks them among the original rows, ``index``
-    maps every original row to its merged one). A C1 plan at ``lower_bound`` (closed form,
-    rigorous) is optimal and kept as it is. With ``dyn``, the torque is checked along
+    maps every original row to its merged one). A plan at ``lower_bound`` (a theorem in C1
+    and C2) is optimal and kept as it is. With ``dyn``, the torque is checked along
     the refined plan like section III.7 does along OCQS's: the stretches holding a sample
     over its limit get their limits lowered by the factor K* of eqs. (54)-(57) (velocity /
     K*, acceleration / K*^2, jerk / K*^3) and the program is solved again from the last
@@ -429,7 +430,9 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
     size = (via.shape[0] - 1) * steps * via.shape[1]
-    at_bound = problem.continuity == "C1" and ocqs.total_time <= lower_bound * (1 + 1e-9)
+    # Both bounds are theorems (docs/ALGORITHM.md, "Lower bound"): a plan within 3e-9 of its bound (the
+    # bound carries a margin of 1e-9 for the verifier's own tolerance) is optimal to that and kept.
+    at_bound = ocqs.total_time <= lower_bound * (1 + 3e-9)
     if at_bound or size > MAX_STEPS:
         rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
                       f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "

@@ -14,9 +14,13 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationInfo, field_validator, model_validator
 
+from .dynamic_scaling import DynamicsReport
 from .errors import InvalidProblem
+from .plan import JointReport, plan, problem_dynamics
 from .problem import Limits, Problem, SearchOptions
+from .refine import RefineReport
 from .robots import get_robot, puma_dh, robot_names
+from .verify import Verification
 
 # Numbers are strict: a string ("0.1") or a boolean where a number belongs is a bug of the
 # caller's and a 422 naming the field, never coerced (integers are numbers and accepted).
@@ -250,79 +254,19 @@ class JointTrajectory(BaseModel):
     points: list[TrajectoryPoint]
 
 
-class JointRow(BaseModel):
-    assumed_time: float
-    initial_time: float
-    search_phases: int
-    searched_paths: int
-    minimized_time: float
-    compensated_time: float
-    vanished_intervals: int
-    stop_pairs: int = 0
-
-
-class MaxRatio(BaseModel):
-    velocity: list[float]
-    acceleration: list[float]
-    jerk: list[float]
-    torque: list[float] | None = None
-
-
-class Checks(BaseModel):
-    ok: bool
-    max_ratio: MaxRatio
-    violations: list[str] = Field(default_factory=list)
-    max_via_error: float = 0.0
-    max_acceleration_jump: list[float] = Field(default_factory=list, description="request units / s^2")
-    shared_via_instants: bool = True
-
-
-class ScaledSegment(BaseModel):
-    pair: int | None = None
-    connection: int | None = None
-    factor: float
-
-
-class DynamicsModel(BaseModel):
-    """Section III.7: what the dynamic scaling did."""
-
-    iterations: int
-    scaled_pairs: list[ScaledSegment]
-    scaled_connections: list[ScaledSegment]
-    unscaled_time: float = Field(description="total time before the dynamic scaling (s)")
-    global_scale: float = Field(description="factor a global time scaling of that plan would need")
-    global_time: float = Field(description="total time a global time scaling would give (s)")
-    final_time: float
-    fallback_global: bool
-    max_ratio: list[float]
-
-
-class RefineModel(BaseModel):
-    """What the refinement did (``refine: true``)."""
-
-    ocqs_time: float = Field(description="total time of the OCQS plan it started from (s)")
-    refined_time: float = Field(description="total time of the refined plan, kept or not (s); 0 if none was made")
-    gain: float = Field(description="seconds saved against the OCQS plan (0 when the OCQS plan is kept)")
-    compute_ms: float
-    steps: int = Field(description="steps per stretch of the transcription")
-    solver_status: str
-    iterations: int
-    dilation: float = Field(description="time factor (>= 1) applied to the solver's answer to meet every limit exactly")
-    kept: Literal["refined", "ocqs"] = Field(description="which plan the response carries")
-    reason: str = Field(description="why the OCQS plan was kept, when it was")
-    torque_rounds: int = Field(description="re-solves with lowered limits on stretches over a torque limit")
-
-
 class Report(BaseModel):
-    per_joint: list[JointRow]
-    checks: Checks
+    """The report beside every plan. Its parts are the planner's own report types (one
+    definition each: a field added there appears here and in the OpenAPI document)."""
+
+    per_joint: list[JointReport]
+    checks: Verification
     compute_ms: float
-    lower_bound: float = Field(description="rigorous lower bound on the total time under v and a limits (s)")
+    lower_bound: float = Field(description="rigorous lower bound on the total time (s): v+a in C1, jerk-aware in C2")
     lower_bound_per_joint: list[float]
     gap: float = Field(description="total_time / lower_bound")
     assumed_intervals: list[float]
-    dynamics: DynamicsModel | None = None
-    refine: RefineModel | None = None
+    dynamics: DynamicsReport | None = None
+    refine: RefineReport | None = None
 
 
 class PlanResponse(BaseModel):
@@ -367,8 +311,6 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
         s = traj.sample(req.sample_rate)
         tau = None
         if plan.problem.dynamics:
-            from .plan import problem_dynamics
-
             tau = problem_dynamics(plan.problem).torques(s["position"], s["velocity"], s["acceleration"])
         samples = Samples(t=_clean(s["t"]), torque=None if tau is None else _clean(tau),
                           **{k: _clean(s[k] * f) for k in ("position", "velocity", "acceleration", "jerk")})
@@ -382,16 +324,12 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
                                                                      nanosec=ns % 1_000_000_000)))
         jt = JointTrajectory(joint_names=list(traj.joint_names), points=pts)
     v = plan.verification
-    checks = Checks(ok=v.ok, max_ratio=MaxRatio(**{k: _clean(x) for k, x in v.max_ratio.items()}),
-                    violations=v.violations, max_via_error=float(v.max_via_error) * f,
-                    max_acceleration_jump=_clean(np.asarray(v.max_acceleration_jump) * f),
-                    shared_via_instants=v.shared_via_instants)
-    report = Report(per_joint=[JointRow(**r.to_dict()) for r in plan.per_joint], checks=checks,
-                    compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
+    for x in (v.max_ratio.velocity, v.max_ratio.acceleration, v.max_ratio.jerk, v.max_ratio.torque or []):
+        _clean(x)
+    checks = v.in_units(f)
+    report = Report(per_joint=plan.per_joint, checks=checks, compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
                     lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
-                    assumed_intervals=_clean(plan.intervals),
-                    dynamics=None if plan.dynamics is None else DynamicsModel(**plan.dynamics.to_dict()),
-                    refine=None if plan.refine is None else RefineModel(**plan.refine.to_dict()))
+                    assumed_intervals=_clean(plan.intervals), dynamics=plan.dynamics, refine=plan.refine)
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
                         joint_names=list(traj.joint_names), via_times=_clean(traj.via_times), pieces=pieces,
                         samples=samples, joint_trajectory=jt, report=report)
@@ -399,6 +337,4 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
 
 def plan_request(req: PlanRequest, max_samples: int = MAX_SAMPLES) -> PlanResponse:
     """Validate, plan and serialise: the whole ``POST /plan``."""
-    from .plan import plan
-
     return build_response(req, plan(req.to_problem()), max_samples)

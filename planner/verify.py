@@ -19,9 +19,11 @@ positions scaled alike, gets the same verdict.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import replace
 
 import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass
 
 from .problem import Problem
 from .trajectory import Trajectory
@@ -69,28 +71,47 @@ TIME_RTOL = 1e-12
 
 
 @dataclass
-class Verification:
-    ok: bool
-    violations: list[str] = field(default_factory=list)
-    max_ratio: dict[str, list[float]] = field(default_factory=dict)
-    max_via_error: float = 0.0
-    max_position_jump: float = 0.0
-    max_velocity_jump: float = 0.0
-    max_acceleration_jump: list[float] = field(default_factory=list)  # per joint, rad/s^2
-    shared_via_instants: bool = True
-    position_range: list[tuple[float, float]] = field(default_factory=list)
+class Ratios:
+    """max |x| / limit per joint over the whole plan: 1.0 is at the limit."""
 
-    def to_dict(self) -> dict:
-        return {
-            "ok": self.ok,
-            "violations": list(self.violations),
-            "max_ratio": {k: [float(x) for x in v] for k, v in self.max_ratio.items()},
-            "max_via_error": float(self.max_via_error),
-            "max_position_jump": float(self.max_position_jump),
-            "max_velocity_jump": float(self.max_velocity_jump),
-            "max_acceleration_jump": [float(x) for x in self.max_acceleration_jump],
-            "shared_via_instants": bool(self.shared_via_instants),
-        }
+    velocity: list[float] = Field(default_factory=list)
+    acceleration: list[float] = Field(default_factory=list)
+    jerk: list[float] = Field(default_factory=list)
+    torque: list[float] | None = Field(None, description="at the torque rate, with the dynamics only")
+
+    def __getitem__(self, name: str) -> list[float]:
+        value = getattr(self, name)
+        if value is None:
+            raise KeyError(name)
+        return value
+
+    def __contains__(self, name: str) -> bool:
+        return getattr(self, name, None) is not None
+
+
+@dataclass
+class Verification:
+    """The verifier's word on a plan (``report.checks``): every quantity from the exact pieces."""
+
+    ok: bool = Field(description="true when every check passed: the plan stays within every limit on [0, T]")
+    violations: list[str] = Field(default_factory=list, description="each failed check, naming the joint and the time")
+    max_ratio: Ratios = Field(default_factory=Ratios, description="max |value| / limit per joint (1.0: at the limit)")
+    max_via_error: float = Field(0.0, description="largest miss of a via-point (position units)")
+    max_position_jump: float = Field(0.0, description="largest position jump at a junction (position units)")
+    max_velocity_jump: float = Field(0.0, description="largest velocity jump at a junction (position units / s)")
+    max_acceleration_jump: list[float] = Field(default_factory=list, description="per joint, largest acceleration "
+                                               "jump at a junction (position units / s^2; 0 in C2 up to rounding)")
+    shared_via_instants: bool = Field(True, description="every joint passes via-point i at the same instant")
+    position_range: list[tuple[float, float]] = Field(default_factory=list,
+                                                      description="per joint, the exact [min, max] of its position")
+
+    def in_units(self, f: float) -> Verification:
+        """The same verdict with its positions (and their derivatives) multiplied by f (1/f:
+        radians to the request's units)."""
+        return replace(self, max_via_error=self.max_via_error * f, max_position_jump=self.max_position_jump * f,
+                       max_velocity_jump=self.max_velocity_jump * f,
+                       max_acceleration_jump=[x * f for x in self.max_acceleration_jump],
+                       position_range=[(lo * f, hi * f) for lo, hi in self.position_range])
 
 
 def _val(c, s, d):
@@ -263,7 +284,7 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
                             f"t = {vt[j, i]:.6g}")
     if problem.dynamics:
         ratios["torque"] = _torque_ratios(traj, problem, viol)
-    return Verification(not viol, viol, ratios, via_err, pos_jump, vel_jump, acc_jump, shared, prange)
+    return Verification(not viol, viol, Ratios(**ratios), via_err, pos_jump, vel_jump, acc_jump, shared, prange)
 
 
 def _torque_ratios(traj: Trajectory, problem: Problem, viol: list[str]) -> list[float]:

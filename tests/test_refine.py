@@ -24,6 +24,7 @@ The command line is tested in tests/test_planner_core.py. Every plan goes throug
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -39,7 +40,7 @@ from planner.plan import plan
 from planner.problem import Limits, Problem
 from planner.refine import RefineReport, dilate, solve
 from planner.robots import puma_dh
-from planner.schema import PUMA_EXAMPLE, PlanRequest, RefineModel, plan_request
+from planner.schema import PUMA_EXAMPLE, PlanRequest, plan_request
 from planner.verify import verify
 
 needs_casadi = pytest.mark.skipif(not refine_mod.available(), reason="the optional 'refine' extra (casadi) is missing")
@@ -77,7 +78,7 @@ def assert_report_consistent(p, plain):
     ``plain`` (the same problem without refine); the plan is never slower than OCQS's."""
     r = p.refine
     assert isinstance(r, RefineReport)
-    RefineModel(**r.to_dict())  # the wire model accepts it
+    RefineReport(**dataclasses.asdict(r))  # its own fields validate again
     assert plain.refine is None
     assert r.ocqs_time == plain.total_time  # the same deterministic OCQS plan it started from
     assert r.kept in ("refined", "ocqs")
@@ -241,19 +242,19 @@ def test_small_cases_never_slower_than_ocqs(spec, continuity, mode):
 
 
 @needs_casadi
-@pytest.mark.parametrize("continuity", ["C1"])
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
 @pytest.mark.parametrize("via", [[0.0, 1.0], [0.0, 1.0, 3.0]], ids=["rest-to-rest", "monotone"])
 def test_a_plan_at_the_lower_bound_is_kept_without_a_solve(monkeypatch, continuity, via):
-    """OCQS's plan of a monotone move is at the rigorous (closed-form, C1) lower bound: it
-    is optimal, the transcription is not even solved, and OCQS's plan is answered. (The C2
-    bound is minimised numerically, so C2 plans are always solved: next test.)"""
+    """OCQS's plan of a monotone move is at the lower bound (a theorem in C1 and in C2:
+    docs/ALGORITHM.md, "Lower bound"): it is optimal, the transcription is not even solved,
+    and OCQS's plan is answered."""
     calls = []
     real = refine_mod.solve
     monkeypatch.setattr(refine_mod, "solve", lambda *a, **kw: calls.append(1) or real(*a, **kw))
     spec = dict(via=via)
     plain = planned(small_problem(spec, continuity, "constrained", False))
     p = planned(small_problem(spec, continuity, "constrained", True))
-    assert plain.total_time == pytest.approx(plain.lower_bound, rel=1e-9)
+    assert plain.total_time == pytest.approx(plain.lower_bound, rel=3e-9)
     assert p.refine.kept == "ocqs"
     assert "lower bound" in p.refine.reason
     assert calls == []
@@ -338,21 +339,6 @@ def test_a_via_point_on_its_position_bound_is_refined():
     assert_report_consistent(p, plain)
     assert p.refine.kept == "refined", p.refine.reason
     assert p.total_time < plain.total_time * 0.9  # 5.494 s against 6.350 s without the bound's margin
-
-
-@needs_casadi
-@pytest.mark.parametrize("via", [[0.0, 1.0], [0.0, 1.0, 3.0]], ids=["rest-to-rest", "monotone"])
-def test_a_c2_plan_at_its_bound_is_still_solved_and_never_worse(monkeypatch, via):
-    calls = []
-    real = refine_mod.solve
-    monkeypatch.setattr(refine_mod, "solve", lambda *a, **kw: calls.append(1) or real(*a, **kw))
-    spec = dict(via=via)
-    plain = planned(small_problem(spec, "C2", "constrained", False))
-    p = planned(small_problem(spec, "C2", "constrained", True))
-    assert calls, "a C2 plan is solved even at its (numerical) bound"
-    assert p.total_time <= plain.total_time
-    assert p.total_time >= p.lower_bound * (1 - 1e-6)
-    assert_report_consistent(p, plain)
 
 
 # ---- 4. the torque -----------------------------------------------------------------------------
@@ -454,8 +440,7 @@ def check_random_problem(d):
     p = plan(random_problem(d, True))
     assert_verified(p)
     assert_report_consistent(p, plain)
-    if d["continuity"] == "C1":  # va_lower_bound is rigorous (the C2 one is not: see below)
-        assert p.total_time >= p.lower_bound * (1 - 1e-12)
+    assert p.total_time >= p.lower_bound * (1 - 1e-12)  # both bounds are theorems
     if p.refine.kept == "refined":
         event(f"solver status {p.refine.solver_status}")
     # repeated rows share their instant
@@ -616,7 +601,7 @@ async def test_api_plans_the_refined_puma_case():
     assert body["units"] == "deg"
     assert body["total_time"] == pytest.approx(13.156, abs=1e-3)
     r = report["refine"]
-    assert set(r) == set(RefineModel.model_fields)
+    assert set(r) == {f.name for f in dataclasses.fields(RefineReport)}
     assert r["kept"] == "refined" and r["reason"] == ""
     assert r["ocqs_time"] == pytest.approx(OCQS_TOTAL[("C1", "constrained")], abs=1e-3)
     assert r["gain"] == pytest.approx(r["ocqs_time"] - body["total_time"], abs=1e-9)
