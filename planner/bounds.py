@@ -17,6 +17,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from .verify import position_tolerance
+
+
+# Both bounds hold for every plan the verifier passes, not only for exact ones. Its limit
+# tolerance: a bound's result is lowered by MARGIN (relative): 1e-12 against rounding (a
+# thousand times that of the closed forms, which a test checks against 50-digit arithmetic)
+# and the verifier's 1e-9: a trajectory within (1 + e) times the limits, slowed by 1 + e,
+# is within them, so it takes at least 1 / (1 + e) times the bound. Its via tolerance p
+# (planner.verify.position_tolerance): a verified plan passes values within p of the
+# via-points, whose monotone stretches between reversals are at least d - 2p long (more
+# reversals only add stretches, and splitting a stretch never shortens its time, the
+# rest-to-rest time being concave in d and 0 at 0), so every stretch enters at d - 2p.
+MARGIN = 1e-9 + 1e-12
+
 
 def rest_to_rest_time(d, V, A):
     """Minimum time to move a distance d from rest to rest (trapezoid or triangle)."""
@@ -37,20 +51,18 @@ def turning_values(x: np.ndarray) -> np.ndarray:
 
 
 def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
-    """Per-joint lower bound (N,) under velocity and acceleration limits."""
+    """Per-joint lower bound (N,) under velocity and acceleration limits, for every plan the
+    verifier passes (stretches shortened by its via tolerance, the sum lowered by MARGIN)."""
     via = np.asarray(via, float)
+    slack = 2.0 * position_tolerance(via)
     out = np.zeros(via.shape[1])
     for j in range(via.shape[1]):
         e = turning_values(via[:, j])
-        out[j] = float(rest_to_rest_time(np.diff(e), vlim[j], alim[j]).sum())
-    return out
+        d = np.maximum(np.abs(np.diff(e)) - slack[j], 0.0)
+        out[j] = float(rest_to_rest_time(d, vlim[j], alim[j]).sum())
+    return out * (1.0 - MARGIN)
 
 
-# The C2 bound's result is lowered by this much (relative): 1e-12 against rounding (a
-# thousand times that of its closed forms, which a test checks against 50-digit arithmetic)
-# and the verifier's limit tolerance of 1e-9: a trajectory within (1 + e) times the limits,
-# slowed by 1 + e, is within them, so it takes at least 1 / (1 + e) times the bound.
-MARGIN = 1e-9 + 1e-12
 
 
 def _rise_from_rest(w):
@@ -135,6 +147,7 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     every plan within the verifier's limit tolerance.
     """
     via = np.asarray(via, float)
+    slack = 2.0 * position_tolerance(via)
     N = via.shape[1]
     d, k, joint = [], [], []
     for j in range(N):
@@ -142,7 +155,7 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
         m = len(e) - 1
         if m < 1:
             continue
-        d.append(np.abs(np.diff(e)))
+        d.append(np.maximum(np.abs(np.diff(e)) - slack[j], 0.0))
         r = np.zeros(m)
         r[0] += 1.0  # the start: a = 0
         r[-1] += 1.0  # the end: a = 0

@@ -161,7 +161,15 @@ def profile(T, pa, va, pb, vb, V, A) -> Connection:
         v = v + acc * dur
     if not durs:
         durs, cfs = [T], [[pa, va, 0.0, 0.0]]
-    return Connection(np.array(durs), np.array(cfs), "ramp")
+        p = pa + va * T
+    durs, cfs = np.array(durs), np.array(cfs)
+    # What the coast velocity's rounding leaves of the end position (5.6e-10 rad seen under
+    # V / A = 4e8): a linear correction in time puts the end exactly on pb; it adds
+    # (pb - p) / T to the velocity, far below the verifier's 1e-7 V.
+    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+    cfs[:, 0] += (pb - p) * starts / T
+    cfs[:, 1] += (pb - p) / T
+    return Connection(durs, cfs, "ramp")
 
 
 def _coast_velocity(f, lo, hi, T, va, vb, A, D):
@@ -448,6 +456,13 @@ def profiles_kernel(T, pa, va, pb, vb, V, A, durs, coeffs):
                 durs[k, j, 0] = t
                 coeffs[k, j, 0, 0], coeffs[k, j, 0, 1], coeffs[k, j, 0, 2], coeffs[k, j, 0, 3] = a, u, 0.0, 0.0
                 c = 1
+                p = a + u * t
+            # the end exactly on b: a linear correction in time (see profile)
+            miss, start = b - p, 0.0
+            for q in range(c):
+                coeffs[k, j, q, 0] += miss * start / t
+                coeffs[k, j, q, 1] += miss / t
+                start += durs[k, j, q]
             count[k, j] = c
     return count, kind
 

@@ -430,9 +430,9 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
     size = (via.shape[0] - 1) * steps * via.shape[1]
-    # Both bounds are theorems (docs/ALGORITHM.md, "Lower bound"): a plan within 3e-9 of its bound (the
-    # bound carries a margin of 1e-9 for the verifier's own tolerance) is optimal to that and kept.
-    at_bound = ocqs.total_time <= lower_bound * (1 + 3e-9)
+    # Both bounds are theorems (docs/ALGORITHM.md, "Lower bound"): a plan within 1e-8 of its bound (the
+    # bound allows a few 1e-9 for the verifier's own tolerances) is optimal to that and kept.
+    at_bound = ocqs.total_time <= lower_bound * (1 + 1e-8)
     if at_bound or size > MAX_STEPS:
         rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
                       f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "

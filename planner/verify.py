@@ -114,6 +114,13 @@ class Verification:
                        position_range=[(lo * f, hi * f) for lo, hi in self.position_range])
 
 
+def position_tolerance(via) -> np.ndarray:
+    """Per joint, how far a verified plan may miss a via-point: POS_RTOL of the joint's range
+    of motion plus POS_ULPS ulps of its largest |via value| (the lower bounds allow for it)."""
+    via = np.asarray(via, float)
+    return POS_RTOL * np.ptp(via, axis=0) + POS_ULPS * np.spacing(np.abs(via).max(axis=0))
+
+
 def _val(c, s, d):
     """d-th derivative of the local cubic(s) c at s."""
     c0, c1, c2, c3 = c[..., 0], c[..., 1], c[..., 2], c[..., 3]
@@ -178,8 +185,7 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
     t_tol = TIME_RTOL * T
     via = np.asarray(problem.via_points, float)
     R = via.max(axis=0) - via.min(axis=0)  # range of motion per joint
-    # position tolerance per joint: a fraction of its range plus the resolution of its values
-    p_tol = POS_RTOL * R + POS_ULPS * np.spacing(np.abs(via).max(axis=0))
+    p_tol = position_tolerance(via)
     c2 = problem.continuity == "C2"
     ratios = {"velocity": [], "acceleration": [], "jerk": []}
     acc_jump, pos_jump, vel_jump = [], 0.0, 0.0

@@ -166,7 +166,7 @@ def test_the_case_whose_old_bound_was_above_a_verified_plan():
     # stretch 0 -> 1 (rest, then free): peak w with (1 + 2 sqrt(2) / 3) w^1.5 = 1 in 3.414 sqrt(w);
     # stretch 1 -> -1 (free, then rest): V reached, 2 + 1 + sqrt(2) / 3 s
     w = (1.0 / (1.0 + 2.0 * np.sqrt(2.0) / 3.0)) ** (2.0 / 3.0)
-    assert p.lower_bound == pytest.approx((2.0 + np.sqrt(2.0)) * np.sqrt(w) + 3.0 + np.sqrt(2.0) / 3.0, rel=2 * MARGIN)
+    assert p.lower_bound == pytest.approx((2.0 + np.sqrt(2.0)) * np.sqrt(w) + 3.0 + np.sqrt(2.0) / 3.0, rel=4 * MARGIN)
     # A does not matter once A^2 / 2J exceeds V; lowering it to 1 raises the bound
     b = {A: vaj_lower_bound(via, np.ones(6), np.full(6, A), np.ones(6))[0] for A in (1.0, 10.0, 100.0)}
     assert b[100.0] == pytest.approx(b[10.0], rel=1e-14) and b[1.0] > b[10.0]

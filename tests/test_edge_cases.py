@@ -136,7 +136,8 @@ def test_lower_bound_of_puma_joint4_is_the_sum_of_its_five_rest_to_rest_stretche
     by_hand = float(np.sum(2.0 * np.sqrt(stretches / 70.0)))
     assert by_hand == pytest.approx(11.253, abs=5e-4)
     lb = va_lower_bound(np.deg2rad(PUMA_VIA_DEG), np.deg2rad(PUMA_VELOCITY_DEG), np.deg2rad(PUMA_ACCELERATION_DEG))
-    assert lb[3] == pytest.approx(by_hand, rel=1e-12)
+    # at most that, and below it only by the allowances for the verifier's tolerances (~4e-9 here)
+    assert by_hand * (1 - 1e-8) <= lb[3] <= by_hand
 
 
 def test_lower_bound_of_puma_case_is_set_by_joint4(puma_plans):
@@ -148,7 +149,8 @@ def test_lower_bound_of_puma_case_is_set_by_joint4(puma_plans):
 def test_lower_bound_merges_plateaus_and_ignores_monotone_interior_via_points():
     # 0 -> 1 -> 1 -> 3 is one monotone stretch of 3, not three stretches
     lb = va_lower_bound(np.array([[0.0], [1.0], [1.0], [3.0]]), [1.0], [1.0])
-    assert lb[0] == pytest.approx(float(rest_to_rest_time(3.0, 1.0, 1.0)), rel=1e-12)
+    exact = float(rest_to_rest_time(3.0, 1.0, 1.0))
+    assert exact * (1 - 1e-8) <= lb[0] <= exact
 
 
 def test_lower_bound_of_a_joint_that_never_moves_is_zero():

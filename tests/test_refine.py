@@ -254,7 +254,7 @@ def test_a_plan_at_the_lower_bound_is_kept_without_a_solve(monkeypatch, continui
     spec = dict(via=via)
     plain = planned(small_problem(spec, continuity, "constrained", False))
     p = planned(small_problem(spec, continuity, "constrained", True))
-    assert plain.total_time == pytest.approx(plain.lower_bound, rel=3e-9)
+    assert plain.total_time == pytest.approx(plain.lower_bound, rel=1e-8)
     assert p.refine.kept == "ocqs"
     assert "lower bound" in p.refine.reason
     assert calls == []
