@@ -19,7 +19,6 @@ import numpy as np
 
 from .verify import position_tolerance
 
-
 # Both bounds hold for every plan the verifier passes, not only for exact ones. Its limit
 # tolerance: a bound's result is lowered by MARGIN (relative): 1e-12 against rounding (a
 # thousand times that of the closed forms, which a test checks against 50-digit arithmetic)
