@@ -336,6 +336,29 @@ FOUND = {
                      "upper": [2.792526803190927, 3.9269908169872414, 4.642575810304916]},
         "mode": "constrained", "continuity": "C1",
     },
+    # C1: a joint resting on its upper bound (range 2.95e-6) left it by 1.3e-14 rad (60 ulps).
+    "c1_bound_resting_joint": {
+        "via_points": [
+            [-1.045735756681145, -0.985454001404568],
+            [-1.045735756681145, -0.9868136768907607],
+            [-1.045735756681145, -0.9893650576925014],
+            [-1.0457387025324303, -0.9927047451555248],
+        ],
+        "velocity": [1.0737178594289771, 6.891789085399084],
+        "acceleration": [0.30488893519549404, 1.434517564404623],
+        "jerk": [0.13468173362161978, 0.2560250835948969],
+        "position": {"lower": [-1.8016563043498657, -1.3241812400854016],
+                     "upper": [-1.045735756681145, -0.18097985058831179]},
+        "mode": "unconstrained", "continuity": "C1", "search": False,
+    },
+    # A reversal of 4.2e-9 rad inside a joint's range of 918 rad (below the planner's input
+    # grid) was erased: the plan, verified, came out 0.5 % below the v+a lower bound.
+    "tiny_reversal_in_a_large_range": {
+        "via_points": [[42.804102746995824], [45.03034256530043], [45.03034256111352], [67.14810153335532],
+                       [-851.2023555799892]],
+        "velocity": [2.8851957354230704], "acceleration": [1.2113140793297477], "jerk": [0.7617714061887191],
+        "mode": "unconstrained", "continuity": "C1",
+    },
 }
 
 
@@ -348,7 +371,7 @@ def found_case(name: str) -> Case:
     lower = np.array(pos["lower"], float) if pos else np.full(N, -np.inf)
     upper = np.array(pos["upper"], float) if pos else np.full(N, np.inf)
     return Case(name, via, np.array(f["velocity"]), np.array(f["acceleration"]), np.array(f["jerk"]), lower, upper,
-                f["mode"], f["continuity"])
+                f["mode"], f["continuity"], search=f.get("search", True))
 
 
 def long_stretch_c2_case(mode: str = "constrained", seconds: float = 1e4) -> Case:
