@@ -13,9 +13,10 @@ Two kinds of generator, both reproducible:
 - :func:`generate` (seeded numpy): ``generate(seed, size)`` is always the same problem.
   Kinds (``KINDS``): long random walks clipped at the bounds, a joint that moves once and
   then holds still, limits spread over 12 decades, stretches of hours, tiny moves next to
-  large ones, the PUMA 600 at its ranges; each with joints that never move and repeated
-  rows now and then. ``size`` caps the number of via-points (C1 up to 1000, C2 up to 200
-  in the full run).
+  large ones, the PUMA 600 at its ranges, joints far from zero next to one in a tight
+  range; each with joints that never move and repeated rows now and then. ``size`` caps
+  the number of via-points: C1 up to 1000 and C2 up to 40 in the full run (C2 up to 200
+  in ``LONG_C2``: such a program takes a minute or more to plan), tiny/large moves 300.
 - :func:`cases` (a hypothesis strategy): the same ingredients drawn per joint, so that
   hypothesis can shrink a failure to few rows and joints.
 """
@@ -89,17 +90,31 @@ class Case:
         f = DEG if units == "deg" else 1.0
         lim = {"velocity": (self.velocity * f).tolist(), "acceleration": (self.acceleration * f).tolist(),
                "jerk": (self.jerk * f).tolist()}
-        unbounded = bool(np.isinf(self.lower).all() and np.isinf(self.upper).all())
-        if not (self.robot_ranges or (self.robot is None and unbounded)):
+        if not (self.robot_ranges or (self.robot is None and self.unbounded)):
             lim["position"] = {"lower": (np.maximum(self.lower, -HUGE) * f).tolist(),
                                "upper": (np.minimum(self.upper, HUGE) * f).tolist()}
         return {"robot": self.robot, "units": units, "via_points": (self.via * f).tolist(), "limits": lim,
                 "mode": self.mode, "continuity": self.continuity, "refine": self.refine,
                 "search": {"enabled": self.search}, "dynamics": False, "sample_rate": 0}
 
-    def problem(self) -> Problem:
+    @property
+    def unbounded(self) -> bool:
+        return bool(np.isinf(self.lower).all() and np.isinf(self.upper).all())
+
+    def bounds(self, huge: bool | None = None):
+        """The position bounds as planned: infinite ones as +-1e9 (as the request sends them),
+        unless every bound is infinite (the request then leaves them out, or ``huge`` is False)."""
+        if huge is None:
+            huge = not self.unbounded
+        if not huge:
+            return self.lower.copy(), self.upper.copy()
+        return np.maximum(self.lower, -HUGE), np.minimum(self.upper, HUGE)
+
+    def problem(self, huge: bool | None = None) -> Problem:
+        """The Problem of the direct path, with the bounds of :meth:`bounds`."""
+        lower, upper = self.bounds(huge)
         lim = Limits(velocity=self.velocity.copy(), acceleration=self.acceleration.copy(), jerk=self.jerk.copy(),
-                     lower=self.lower.copy(), upper=self.upper.copy())
+                     lower=lower, upper=upper)
         return Problem(via_points=self.via.copy(), limits=lim, mode=self.mode, continuity=self.continuity,
                        search=SearchOptions(enabled=self.search), refine=self.refine)
 
@@ -246,8 +261,27 @@ def _gen_puma(rng, n, N, notes):
     return _walk(rng, n, 6, step, lower, upper), V, A, J, lower, upper
 
 
+def _gen_offset(rng, n, N, notes):
+    """Joints far from zero (continuous joints that turned many times: 1e2 .. 1e6 rad, no
+    bounds) moving ordinary amounts, and a joint in a tight range (1e-6 .. 1e-3 wide) whose
+    walk keeps hitting both of its bounds."""
+    V, A, J = _moderate_limits(rng, N)
+    lower, upper = np.full(N, -np.inf), np.full(N, np.inf)
+    start = _loguniform(rng, 1e2, 1e6, N) * rng.choice([-1.0, 1.0], N)
+    step = _loguniform(rng, 1e-3, 1.0, N)
+    tight = int(rng.integers(N)) if rng.random() < 0.6 else None
+    if tight is not None:
+        width = _loguniform(rng, 1e-6, 1e-3)
+        lower[tight] = rng.uniform(-3.0, 3.0)
+        upper[tight] = lower[tight] + width
+        start[tight] = lower[tight] + rng.uniform(0, 1) * width
+        step[tight] = width * _loguniform(rng, 0.1, 3.0)
+        notes.append(f"joint {tight} in a range {width:.3g} wide")
+    return _walk(rng, n, N, step, lower, upper, start=start), V, A, J, lower, upper
+
+
 GENERATORS = {"walk": _gen_walk, "hold": _gen_hold, "decades": _gen_decades, "hours": _gen_hours,
-              "tiny_large": _gen_tiny_large, "puma": _gen_puma}
+              "tiny_large": _gen_tiny_large, "puma": _gen_puma, "offset": _gen_offset}
 KINDS = tuple(GENERATORS)
 N_CHOICES = (1, 2, 3, 6, 6, 6, 6, 7)  # half of the problems on the schema path (6 joints)
 

@@ -37,7 +37,7 @@ from conftest import assert_verified
 from hypothesis import HealthCheck, given, note, settings
 from pydantic import ValidationError
 
-from planner.bounds import va_lower_bound
+from planner.bounds import rest_to_rest_time, va_lower_bound
 from planner.errors import InternalError, InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.schema import PlanRequest, PlanResponse, plan_request
@@ -49,7 +49,7 @@ FAST_SEEDS = range(36)
 SLOW_SEEDS = range(1000, 3400)
 LONG_C2_SEEDS = range(6)
 # Seeds of the full-size generator that found a class (small problems: kept in the default run).
-FOUND_SEEDS = (1146, 1152, 1555)
+FOUND_SEEDS = ((1146, "walk"), (1152, "walk"), (1555, "hold"))
 
 _times_of: dict[tuple, dict] = {}  # key -> check_case's times, kept for the units test
 _judged: set = set()  # keys check_case has seen (passed or failed)
@@ -161,8 +161,50 @@ def check_units(case: sg.Case, key=None):
     assert len(times) == 2, "no plan to compare (check_case failed on this problem)"
     rad, deg = times["rad"][1], times["deg"][1]
     what = "OCQS time (refine's start)" if case.refine else "total time"
-    assert abs(deg - rad) <= RTOL_UNITS * rad, \
-        f"{what}: rad {rad!r} s, deg {deg!r} s: {abs(deg - rad) / rad:.3g} relative"
+    slack = _rounding_slack(case, rad)
+    assert abs(deg - rad) <= RTOL_UNITS * rad + slack, \
+        f"{what}: rad {rad!r} s, deg {deg!r} s: {abs(deg - rad) / rad:.3g} relative (rounding allows {slack:.3g} s)"
+
+
+def _rounding_slack(case: sg.Case, total: float) -> float:
+    """Seconds by which the deg problem's rounding may legitimately move the total time.
+
+    In deg the planner receives each number multiplied by 180/pi and back by pi/180, one
+    rounding each way: a via-point moves by about an ulp, which changes a move d between
+    two via-points by |dd| (relatively a lot for a tiny move between large positions: 1e-9
+    rad at 1e3 rad changes by 1e-4 of itself), and a limit by a few 1e-16. A move's
+    time changes by at most about its own minimum time (the rest-to-rest time, or the
+    jerk-limited one, whichever is longer) times |dd| / d, and the plan by T times a
+    limit's relative change: the sum over all moves and joints, doubled. For ordinary
+    problems this is below 1e-12 T, so the 1e-9 stands."""
+    pr, pd = _planned_problem(case, "rad"), _planned_problem(case, "deg")
+    dr, dd = np.diff(pr.via_points, axis=0), np.diff(pd.via_points, axis=0)
+    lr, ld = pr.limits, pd.limits
+    t = np.maximum(rest_to_rest_time(dr, lr.velocity, lr.acceleration), np.cbrt(32.0 * np.abs(dr) / lr.jerk))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.where(dr != 0, np.abs(dd - dr) / np.abs(dr), 0.0)
+    lim = max(float(np.max(np.abs(b / a - 1.0))) for a, b in
+              ((lr.velocity, ld.velocity), (lr.acceleration, ld.acceleration), (lr.jerk, ld.jerk)))
+    return 2.0 * (float((t * rel).sum()) + lim * total)
+
+
+def check_unbounded(case: sg.Case):
+    """Without position bounds and with bounds of +-1e9 rad (which the motion never comes near)
+    the direct path plans the same total time, to 1e-9 relative."""
+    times = {}
+    for huge in (False, True):
+        try:
+            result, exc = plan(case.problem(huge=huge)), None
+        except (PlannerError, ValidationError) as e:
+            result, exc = None, e
+        result = _expect_plan(case, result, exc, "rad, " + ("+-1e9 bounds" if huge else "no bounds"))
+        if result is None:
+            return
+        assert_verified(result)
+        times[huge] = _times(result)[1]
+    free, huge = times[False], times[True]
+    assert abs(free - huge) <= RTOL_UNITS * free, \
+        f"no bounds: {free!r} s, bounds +-1e9: {huge!r} s: {abs(free - huge) / free:.3g} relative"
 
 
 def _failure_context(case: sg.Case) -> str:
@@ -181,6 +223,15 @@ def run(case: sg.Case, key=None):
 def run_units(case: sg.Case, key=None):
     try:
         check_units(case, key)
+    except AssertionError as e:
+        raise AssertionError(f"{e}\n{_failure_context(case)}") from None
+
+
+def run_unbounded(case: sg.Case):
+    if not case.unbounded:
+        pytest.skip("this problem has position bounds")
+    try:
+        check_unbounded(case)
     except AssertionError as e:
         raise AssertionError(f"{e}\n{_failure_context(case)}") from None
 
@@ -216,9 +267,9 @@ def test_found_problem(name):
     run_units(case, ("found", name))
 
 
-@pytest.mark.parametrize("seed", FOUND_SEEDS)
-def test_found_generated_problem(seed):
-    case = sg.generate(seed, sg.FULL)
+@pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
+def test_found_generated_problem(seed, kind):
+    case = sg.generate(seed, sg.FULL, kind=kind)
     run(case, ("found seed", seed))
     run_units(case, ("found seed", seed))
 
@@ -246,6 +297,17 @@ def test_many_generated_problems(seed):
 @pytest.mark.parametrize("seed", SLOW_SEEDS)
 def test_many_generated_problems_plan_the_same_time_in_rad_and_deg(seed):
     run_units(sg.generate(seed, sg.FULL), ("full", seed))
+
+
+@pytest.mark.parametrize("seed", FAST_SEEDS)
+def test_generated_problem_plans_the_same_time_without_bounds_and_with_huge_ones(seed):
+    run_unbounded(sg.generate(seed, sg.FAST))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", SLOW_SEEDS[::3])
+def test_many_generated_problems_plan_the_same_time_without_bounds_and_with_huge_ones(seed):
+    run_unbounded(sg.generate(seed, sg.FULL))
 
 
 @pytest.mark.slow
