@@ -393,6 +393,21 @@ FOUND = {
         "velocity": [2.8851957354230704], "acceleration": [1.2113140793297477], "jerk": [0.7617714061887191],
         "mode": "unconstrained", "continuity": "C1",
     },
+    # C1: a joint near -956943 rad went 1.6e-9 over its velocity limit (the same moves near 0 do not).
+    "c1_far_from_zero": {
+        "via_points": [[-956942.8861459999], [-956943.1373963465], [-956943.203905035]],
+        "velocity": [0.10040378231391578], "acceleration": [0.7330111160127455], "jerk": [1.2742481028922878],
+        "mode": "constrained", "continuity": "C1",
+    },
+    # Without position bounds 0.4605 s, with bounds of +-1e9 rad (never near) 0.5911 s.
+    "bounds_far_away_change_the_plan": {
+        "via_points": [[0.0, 0.0, 0.0], [-0.000579958432354033, -0.0009176202383969212, -0.00805807149527027],
+                       [0.0009455468971282244, -0.0021279551947372966, -0.010486437503914203]],
+        "velocity": [7.873216160110191, 0.15365271519487955, 4.9940719515293495],
+        "acceleration": [3.613633084296662, 0.42217474969699653, 0.221316761469264],
+        "jerk": [0.5793645757393238, 1.4802156764528265, 0.7505660094780796],
+        "mode": "constrained", "continuity": "C1",
+    },
 }
 
 

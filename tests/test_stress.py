@@ -265,6 +265,8 @@ def test_found_problem(name):
     case = sg.found_case(name)
     run(case, ("found", name))
     run_units(case, ("found", name))
+    if case.unbounded:
+        run_unbounded(case)
 
 
 @pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
