@@ -18,7 +18,7 @@ import numpy as np
 from puma import VIA, limits
 
 from planner import Problem, plan, refine
-from planner.verify import verify
+from planner.checks.verify import verify
 
 OPTIMUM = {"C1": 13.151, "C2": 16.032}
 

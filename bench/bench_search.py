@@ -15,7 +15,7 @@ Then a long program shaped like a real one: a 6-joint random walk of --walk-n vi
 clipped at the PUMA 600's ranges (so some via-points sit on a bound), Table 2 limits, C1,
 search on, no dynamics. Printed: the plan's total time, its lower bound, the compute time
 (median and min of --walk-repeats runs) and ``ok``: the plan's verification and an
-independent re-run of planner.verify.verify on its trajectory, both passed.
+independent re-run of planner.checks.verify.verify on its trajectory, both passed.
 """
 
 import argparse
@@ -24,10 +24,10 @@ import time
 
 import numpy as np
 
+from planner.checks.verify import verify
 from planner.plan import plan
 from planner.problem import Limits, Problem, SearchOptions
 from planner.robots import PUMA600
-from planner.verify import verify
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--repeats", type=int, default=0, help="repeats per case (default: by size)")

@@ -8,7 +8,7 @@ import json
 import sys
 from pathlib import Path
 
-from planner.schema import PlanRequest, plan_request
+from planner.wire import PlanRequest, plan_request
 from viewer import export_html, load_plan
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "puma.html")

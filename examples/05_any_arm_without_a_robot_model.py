@@ -6,7 +6,7 @@ kinematically, through the same request the service takes.
 
 import numpy as np
 
-from planner.schema import PlanRequest, plan_request
+from planner.wire import PlanRequest, plan_request
 
 rng = np.random.default_rng(7)
 request = PlanRequest.model_validate({

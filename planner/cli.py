@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pydantic import ValidationError
 
 from .errors import PlannerError
-from .schema import PlanRequest, PlanResponse, plan_request
+from .wire import PlanRequest, PlanResponse, plan_request
 
 
 def format_table(resp: PlanResponse) -> str:

@@ -21,23 +21,22 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from . import refine as refinement
-from .bounds import va_lower_bound, vaj_lower_bound
-from .compensation import ConnectionTable, Timing, build_connections, out_of_bounds, synchronise
-from .compensation_c2 import build_connections_c2, synchronise_c2
-from .connection_c2 import NoConnection
-from .dynamic_scaling import DynamicsReport, torque_scaling
+from .checks.bounds import va_lower_bound, vaj_lower_bound
+from .checks.verify import Verification, verify
+from .connections import Order, c1, c2
+from .connections.table import ConnectionTable, Timing
+from .dynamics.scaling import DynamicsReport, torque_scaling
 from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
-from .layout import ClampedSpline, knot_positions, knot_times
-from .normalise import Scales, rounded_input
-from .pairs import PairSet
+from .ocqs.compensation import compensate
+from .ocqs.layout import ClampedSpline, knot_positions, knot_times
+from .ocqs.pairs import PairSet
+from .ocqs.scaling import scale_factor
+from .ocqs.search import Fitter, SearchStats, run_search
+from .ocqs.selection import FLYING, flying_pairs, select_pairs
 from .problem import Problem
-from .refine import RefineReport
-from .resolution import representable, stop_and_go_time
-from .scaling import scale_factor
-from .search import Fitter, SearchStats, run_search
-from .search_c2 import FLYING, flying_pairs, select_pairs_c2
+from .refine import RefineReport, refine_plan
 from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
-from .verify import Verification, verify
+from .units import Scales, representable, rounded_input, stop_and_go_time
 
 log = logging.getLogger(__name__)
 
@@ -109,7 +108,7 @@ def assumed_intervals(via, vlim, alim, jlim) -> np.ndarray:
 
 def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> Trajectory:
     """Pair k's cubics, connection k, pair k+1's ..., anchored at the via instants (the
-    steps of :class:`TrajectoryBuilder`, run by a compiled kernel over all joints)."""
+    steps of planner.trajectory's compiled kernel, over all joints)."""
     n, N = pairs.dA.shape
     f = np.ascontiguousarray
     breaks, coeffs, kinds, counts = assemble_kernel(
@@ -130,45 +129,40 @@ def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> 
     return Trajectory(bs, cs, ks, np.asarray(timing.via_times, float), list(names))
 
 
-def _compensate(fitter: Fitter, pairs: PairSet, mode: str, conn_scale=None, continuity: str = "C1"):
-    """Compensation (III.4) and the connection profiles; a connection that would leave
-    the position bounds turns the pairs at both its ends into stop pairs (whose
-    rest-to-rest connections stay between the via-points), and the joints are
-    re-synchronised. ``conn_scale`` (n-1,) lowers the connections' limits (III.7.2):
-    velocity / K, acceleration / K^2, jerk / K^3. In C2 mode the connections are
-    jerk-limited and match the pairs' accelerations (planner.connection_c2)."""
-    V, A, J = fitter.vlim, fitter.alim, fitter.jlim
-    if conn_scale is not None:
-        f = np.asarray(conn_scale, float)[:, None]
-        V, A, J = V[None, :] / f, A[None, :] / f ** 2, J[None, :] / f ** 3
-    timing = conns = None
-    for _ in range(fitter.n * fitter.N + 1):
-        if continuity == "C2":
-            try:
-                timing = synchronise_c2(pairs, V, A, J, mode)
-                conns = build_connections_c2(pairs, timing, V, A, J)
-            except NoConnection as exc:  # the pairs at both ends stop instead
-                k, j = exc.where
-                if pairs.stop[k, j] and pairs.stop[k + 1, j]:
-                    raise InfeasibleProblem(f"{exc} (between via-points {k} and {k + 1})") from None
-                mask = np.zeros(pairs.dA.shape, bool)
-                mask[k, j] = mask[k + 1, j] = True
-                pairs = pairs.select(mask, fitter.stops)
-                timing = None
-                continue
-        else:
-            timing = synchronise(pairs, V, A, mode)
-            conns = build_connections(pairs, timing, V, A)
-        bad = out_of_bounds(conns, fitter.lower, fitter.upper)
-        if not bad:
-            break
-        mask = np.zeros(pairs.dA.shape, bool)
-        for k, j in bad:
-            mask[k, j] = mask[k + 1, j] = True
-        pairs = pairs.select(mask, fitter.stops)
-    if timing is None:
-        raise InfeasibleProblem("no synchronised jerk-limited connections were found")
-    return pairs, timing, conns
+def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
+    """C2: the pairs chosen again with jerk-limited connections in mind (planner.ocqs.selection)
+    among the searched ones, the first fit's, the stop pairs and flying pairs."""
+    s = problem.search
+    first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
+    flying = [flying_pairs(fitter.via, fitter.vlim, f) for f in FLYING]
+    return select_pairs(fitter.stops, [searched, first], fitter.vlim, fitter.alim, fitter.jlim, problem.mode,
+                        extra=flying)
+
+
+def _bound_c1(problem: Problem) -> np.ndarray:
+    lim = problem.limits
+    return va_lower_bound(problem.via_points, lim.velocity, lim.acceleration)
+
+
+def _bound_c2(problem: Problem) -> np.ndarray:
+    lim = problem.limits
+    return vaj_lower_bound(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
+
+
+@dataclass(frozen=True)
+class Continuity:
+    """Everything the pipeline does differently in C1 and C2, chosen once per plan."""
+
+    connections: Order  # planner.connections.c1 or .c2
+    choose_pairs: object  # (fitter, searched pairs, problem, search mode) -> pairs, or None
+    stopping_is_a_candidate: bool  # C1: stop-and-go against the searched plan (C2's choice starts from it)
+    bound: object  # problem -> per-joint lower bounds (planner.checks.bounds)
+
+
+CONTINUITY = {
+    "C1": Continuity(c1, None, True, _bound_c1),
+    "C2": Continuity(c2, _choose_pairs_c2, False, _bound_c2),
+}
 
 
 def problem_dynamics(problem: Problem):
@@ -178,23 +172,17 @@ def problem_dynamics(problem: Problem):
 
 @lru_cache(maxsize=8)
 def _dynamics(robot: str, payload: bool):
-    from .dynamics import Dynamics
+    from .dynamics.torque import Dynamics  # Pinocchio, only when the dynamics are asked for
     from .robots import load_model
 
     return Dynamics(load_model(robot, payload))
-
-
-def check_holdable(model, data, via, tau_lim, names):
-    from .dynamics import check_holdable as _check
-
-    return _check(model, data, via, tau_lim, names)
 
 
 def plan(problem: Problem) -> Plan:
     """Plan ``problem``: OCQS, on request its refinement, the verification and the bounds.
 
     The planner works with limits lowered where the user's could not be represented by
-    pieces between absolute break times (planner.resolution: only at extreme ratios such as
+    pieces between absolute break times (planner.units: only at extreme ratios such as
     A T / V of 1e8); the verification and the lower bound use the user's limits. When the
     plan comes out longer than the time those limits were set for, it is planned again."""
     if problem.refine and not refinement.available():  # the optional extra is checked by its own package
@@ -215,7 +203,7 @@ def plan(problem: Problem) -> Plan:
 
 
 def _judged(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Plan:
-    """The plan of the planner's own problem (planner.normalise: rounded input, scaled units)
+    """The plan of the planner's own problem (planner.units: rounded input, scaled units)
     as a plan of the user's ``problem``: the trajectory and every time of the report mapped
     back, verified against the user's numbers, with the user's lower bounds."""
     tau = scales.time
@@ -236,11 +224,9 @@ def _judged(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Pl
 
 
 def lower_bounds(problem: Problem) -> np.ndarray:
-    """Per-joint lower bounds on the total time (planner.bounds): v+a in C1, jerk-aware in C2."""
-    U = problem.limits
-    if problem.continuity == "C2":  # jerk limited everywhere: the jerk-aware bound applies
-        return vaj_lower_bound(problem.via_points, U.velocity, U.acceleration, U.jerk)
-    return va_lower_bound(problem.via_points, U.velocity, U.acceleration)
+    """Per-joint lower bounds on the total time (planner.checks.bounds): v+a in C1,
+    jerk-aware in C2."""
+    return CONTINUITY[problem.continuity].bound(problem)
 
 
 def _plan_within_resolution(problem: Problem, t_start: float) -> Plan:
@@ -270,6 +256,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     user = problem
     problem = work
     lim = problem.limits
+    cont = CONTINUITY[problem.continuity]
     notes: list[str] = []
     V, A, J = lim.velocity, lim.acceleration, lim.jerk
     via, index, keep = _merge_repeated(problem.via_points)
@@ -292,11 +279,9 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     for search_mode in modes:
         try:
             pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
-            if problem.continuity == "C2":
-                first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
-                flying = [flying_pairs(via, V, f) for f in FLYING]
-                pairs = select_pairs_c2(fitter.stops, [pairs, first], V, A, J, problem.mode, extra=flying)
-            pairs, timing, conns = _compensate(fitter, pairs, problem.mode, None, problem.continuity)
+            if cont.choose_pairs is not None:
+                pairs = cont.choose_pairs(fitter, pairs, problem, search_mode)
+            pairs, timing, conns = compensate(cont.connections, fitter, pairs, problem.mode)
         except InfeasibleProblem as exc:
             # A kinematic problem is never refused: stopping at every via-point solves it
             # (below). With the dynamics an infeasible torque is the answer.
@@ -308,27 +293,29 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
             best = (pairs, stats, timing, conns)
     if best is None:  # every construction failed: stop at every via-point
         z = np.zeros(problem.N)
-        p_s, t_s, c_s = _compensate(fitter, fitter.stops, problem.mode, None, problem.continuity)
+        p_s, t_s, c_s = compensate(cont.connections, fitter, fitter.stops, problem.mode)
         best = (p_s, SearchStats(z.astype(int), z.astype(int), z, z), t_s, c_s)
         notes.append(f"stopped at every via-point: the OCQS construction failed ({failure})")
-    elif problem.continuity == "C1" and s.enabled:
+    elif cont.stopping_is_a_candidate and s.enabled:
         # Stopping at every via-point is always a candidate of the search: the search changes one joint's
         # pair at a time, so joints tied as the slowest can hold each other back (two joints
         # moving 1 rad each: 3.79 s searched, 2.00 s stopping), and the answer is then never
         # worse than stop-and-go. (C2's pair selection starts from the stop pairs already.
         # Without the search the plan stays the report's construction: 22.86 s on its case,
         # where stopping everywhere would take 16.19 s.)
-        p_s, t_s, c_s = _compensate(fitter, fitter.stops, problem.mode, None, problem.continuity)
+        p_s, t_s, c_s = compensate(cont.connections, fitter, fitter.stops, problem.mode)
         if t_s.total_time < best[2].total_time:
             best = (p_s, best[1], t_s, c_s)
     pairs, stats, timing, conns = best
     dyn_report = None
     if problem.dynamics:
+        from .dynamics.torque import check_holdable
+
         dyn = problem_dynamics(problem)
         check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
 
         def rebuild(p, conn_scale):
-            p, tm, cs = _compensate(fitter, p, problem.mode, conn_scale, problem.continuity)
+            p, tm, cs = compensate(cont.connections, fitter, p, problem.mode, conn_scale)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
         (pairs, timing, conns, traj), dyn_report = torque_scaling(dyn, lim.torque, problem.torque_rate, pairs,
@@ -339,8 +326,6 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     lb_joint = lower_bounds(user)  # the user's limits (the planner's are never above them)
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
-        from .refine import refine_plan
-
         traj, refined = refine_plan(problem, via, keep, index, traj,
                                     problem_dynamics(problem) if problem.dynamics else None,
                                     lower_bound=float(lb_joint.max()))

@@ -54,69 +54,13 @@ class Trajectory:
                            enumerate(("position", "velocity", "acceleration", "jerk"))}}
 
 
-class TrajectoryBuilder:
-    """Appends pieces joint by joint, anchoring breaks at given instants exactly."""
-
-    def __init__(self, n_joints: int):
-        self._t = [[0.0] for _ in range(n_joints)]
-        self._c = [[] for _ in range(n_joints)]
-        self._k = [[] for _ in range(n_joints)]
-
-    def add(self, j: int, duration: float, coeffs, kind: str):
-        if duration <= 0.0:
-            return
-        t0 = self._t[j][-1]
-        t1 = t0 + float(duration)
-        if t1 - t0 > duration:  # never evaluate a piece past its own duration (rounding)
-            t1 = float(np.nextafter(t1, -np.inf))
-        if t1 <= t0:
-            return
-        self._t[j].append(t1)
-        self._c[j].append(np.asarray(coeffs, float))
-        self._k[j].append(kind)
-
-    def anchor(self, j: int, t: float):
-        """Snap the last break to t (removes rounding drift at via-point instants).
-
-        Pieces that would end up with a negative duration (they lasted less than the
-        drift, a few ulps) are dropped: position and velocity are continuous across them
-        to rounding, so nothing is lost."""
-        t = float(t)
-        tj = self._t[j]
-        while len(tj) > 2 and t < tj[-2]:
-            tj.pop()
-            self._c[j].pop()
-            self._k[j].pop()
-        if len(tj) > 1:
-            new = max(t, tj[-2])
-            # Keep the last piece's end state exact: shift its local time origin by the
-            # change of its duration (the start moves by a few ulps instead).
-            shift = (tj[-1] - tj[-2]) - (new - tj[-2])
-            if shift != 0.0:
-                self._c[j][-1] = poly.rebase(np.asarray(self._c[j][-1], float), shift)
-            tj[-1] = new
-
-    def now(self, j: int) -> float:
-        return self._t[j][-1]
-
-    def build(self, via_times, joint_names) -> Trajectory:
-        breaks, coeffs, kinds = [], [], []
-        for t, c, k in zip(self._t, self._c, self._k):
-            if not c:  # a joint that never moves: one constant piece over the whole plan
-                c, k = [np.zeros(4)], ["dwell"]
-                t = [0.0, 0.0]
-            breaks.append(np.array(t))
-            coeffs.append(np.array(c))
-            kinds.append(list(k))
-        return Trajectory(breaks, coeffs, kinds, np.asarray(via_times, float), list(joint_names))
-
-
 KIND_NAMES = ("cubic", "quadratic", "connection", "dwell")
 
 
 @njit(cache=True)
 def _add(t, c, kd, cnt, duration, c0, c1, c2, c3, kind):
-    # TrajectoryBuilder.add on one joint's arrays; returns the new piece count
+    # Append a piece to one joint's arrays; returns the new piece count. A piece never runs
+    # past its own duration: where the sum of breaks rounds up, its end is taken one ulp down.
     if duration <= 0.0:
         return cnt
     t0 = t[cnt]
@@ -133,7 +77,11 @@ def _add(t, c, kd, cnt, duration, c0, c1, c2, c3, kind):
 
 @njit(cache=True)
 def _anchor(t, c, cnt, at):
-    # TrajectoryBuilder.anchor on one joint's arrays; returns the new piece count
+    # Snap the last break of one joint's arrays to t (removes rounding drift at via-point
+    # instants); returns the new piece count. Pieces that would get a negative duration (they
+    # lasted less than the drift, a few ulps) are dropped: position and velocity are
+    # continuous across them to rounding. The last piece's end state stays exact: its local
+    # time origin is shifted by the change of its duration (its start moves a few ulps).
     while cnt + 1 > 2 and at < t[cnt - 1]:
         cnt -= 1
     if cnt + 1 > 1:
@@ -154,7 +102,7 @@ def _anchor(t, c, cnt, at):
 
 @njit(cache=True)
 def assemble_kernel(dA, cA, dB, cB, p_last, cdur, ccoef, ccount, cquad, via_times, dwell, total_time):
-    """The pieces of a plan, joint by joint, with :class:`TrajectoryBuilder`'s operations:
+    """The pieces of a plan, joint by joint, with the operations of :func:`_add` and :func:`_anchor`:
     pair k's two cubics with the connection k between them and pair k+1, anchored at the
     via instants (interior ones after the first cubic of their pair, the last after it),
     the dwell, and the total time. Returns breaks (N, P+1), coefficients (N, P, 4), kind

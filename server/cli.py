@@ -16,7 +16,7 @@ from pydantic import ValidationError
 
 from planner.cli import add_plan_arguments, cmd_plan, error_text
 from planner.errors import PlannerError
-from planner.schema import PlanRequest, PlanResponse, plan_request
+from planner.wire import PlanRequest, PlanResponse, plan_request
 
 
 def write_html(req: PlanRequest, resp: PlanResponse, path: str) -> None:

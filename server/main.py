@@ -12,7 +12,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 
 from planner.robots import get_robot, robot_names
-from planner.schema import PUMA_EXAMPLE
+from planner.wire import PUMA_EXAMPLE
 
 from . import __version__, errors
 from .config import Settings

@@ -1,6 +1,6 @@
 """Response models of the service beyond the contract's ``PlanRequest`` / ``PlanResponse``.
 
-The wire models of ``POST /plan`` are defined once, in :mod:`planner.schema`; the server adds
+The wire models of ``POST /plan`` are defined once, in :mod:`planner.wire`; the server adds
 only the ``id`` under which it keeps a plan (an extra field, allowed by the contract) and the
 models of its other routes and of its errors.
 """
@@ -11,7 +11,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from planner.schema import PlanResponse
+from planner.wire import PlanResponse
 
 
 class PlanResult(PlanResponse):

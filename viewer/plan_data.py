@@ -16,7 +16,7 @@ import numpy as np
 
 from planner.robots import get_robot, load_model, robot_names
 from planner.robots.model import flange_frame
-from planner.schema import PlanRequest
+from planner.wire import PlanRequest
 
 PROFILES = ("position", "velocity", "acceleration", "jerk", "torque")
 _DERIVATIVE = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}

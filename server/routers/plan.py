@@ -7,7 +7,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Body, Request, Response
 
-from planner.schema import PUMA_EXAMPLE, PlanRequest
+from planner.wire import PUMA_EXAMPLE, PlanRequest
 
 from ..deps import PoolDep, SettingsDep, StoreDep, ViewerDep
 from ..schemas import ErrorMessage, PlanResult, ValidationErrors

@@ -26,7 +26,7 @@ from concurrent.futures import Future
 from typing import TypeVar
 
 from planner.plan import plan
-from planner.schema import PlanRequest, PlanResponse, build_response
+from planner.wire import PlanRequest, PlanResponse, build_response
 
 from ..schemas import PlanResult, PlanSummary
 from .store import StoredPlan
@@ -138,7 +138,7 @@ class PlanningPool:
 def compute_plan(req: PlanRequest, plan_id: str, max_samples: int) -> StoredPlan:
     """Plan, verify and serialise one request (runs in a planning thread).
 
-    The steps of :func:`planner.schema.plan_request`, split so that the JSON is made here,
+    The steps of :func:`planner.wire.plan_request`, split so that the JSON is made here,
     off the event loop (``build_response`` refuses a response over ``max_samples``).
     """
     result = plan(req.to_problem())

@@ -12,7 +12,7 @@ import asyncio
 import logging
 import uuid
 
-from planner.schema import PUMA_EXAMPLE, PlanRequest
+from planner.wire import PUMA_EXAMPLE, PlanRequest
 
 from ..config import Settings
 

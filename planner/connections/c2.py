@@ -1,0 +1,341 @@
+"""Jerk-limited connections for ``continuity: "C2"`` (beyond the report).
+
+The report lets the acceleration jump where pairs meet their connections (section IV). In
+C2 mode a connection goes from the end state (theta, v, a) of pair k to the start state of
+pair k+1 with position, velocity and acceleration continuous and |v| <= V, |a| <= A,
+|jerk| <= J everywhere. That is the 1-DOF state-to-state problem that Ruckig solves
+time-optimally, and with a minimum duration for synchronisation (Ruckig picks the
+shortest feasible duration not below it, stepping over blocked intervals). Its profiles
+are up to seven phases of constant jerk, i.e. cubic pieces.
+"""
+
+from __future__ import annotations
+
+import atexit
+import threading
+from typing import TYPE_CHECKING, NamedTuple
+
+import numpy as np
+from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
+
+from .. import poly
+from .table import ConnectionTable, NoConnection, Timing
+
+if TYPE_CHECKING:
+    from ..ocqs.pairs import PairSet
+
+MAX_PIECES = 7
+P_MAX = MAX_PIECES + 4  # Ruckig's seven phases and, at most, two brake and two accel phases
+SMALL = 1e-2  # a move shorter than this (in position units) is solved scaled up to a unit move
+
+
+_OK = (Result.Working, Result.Finished)
+_IN = 1.0 - 1e-12
+
+
+class Profile(NamedTuple):
+    """A Ruckig profile in the caller's units: seven phases of constant jerk."""
+
+    duration: float
+    t: np.ndarray  # phase durations
+    j: np.ndarray  # phase jerks
+    p: np.ndarray  # states at the phase starts
+    v: np.ndarray
+    a: np.ndarray
+
+
+class _Solver:
+    """One Ruckig instance and its buffers, reused for every call (1 DoF)."""
+
+    def __init__(self):
+        self.otg = Ruckig(1)
+        self.inp = InputParameter(1)
+
+    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Profile:
+        # Ruckig rejects a state on its limit by a rounding error; pull such states inside
+        # by 1e-12 relative (far below the verifier's continuity tolerance).
+        va, vb = (min(max(x, -V * _IN), V * _IN) for x in (va, vb))
+        aa, ab = (min(max(x, -A * _IN), A * _IN) for x in (aa, ab))
+        # Ruckig's precision is absolute (about 1e-8 in position): solve from the origin,
+        # and a small move scaled up to a unit one. Scaling every position, velocity,
+        # acceleration, jerk and limit by the same s leaves the durations as they are.
+        d = abs(pb - pa)
+        s = 1.0 / d if 0.0 < d < SMALL else 1.0
+        # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
+        # Python enum does not even name): a long connection is solved in a faster time
+        # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
+        # and jerks by sigma^3 in that frame, and the profile maps back exactly.
+        est = max(_estimate(d, va, vb, V, A), T or 0.0)
+        sigma = max(1.0, est / LONG)
+        for _ in range(4):
+            try:
+                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma)
+            except _TooLong:
+                sigma *= 100.0
+            except _Numerical as exc:
+                # Ruckig's synchronisation step fails now and then at a fixed duration far
+                # above the shortest (a rest-to-rest move of 1e-4 in 0.0235 s under J = 1e5):
+                # the same problem in time frames where it lasts about one unit is solved.
+                for frame in (est, 10.0 * est, 0.1 * est):
+                    try:
+                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame)
+                    except (_Numerical, _TooLong):
+                        continue
+                raise NoConnection(str(exc)) from None
+        raise NoConnection(f"no jerk-limited connection: Ruckig cannot represent a profile of "
+                           f"{est:.3g} s even in a time frame {sigma:.3g} x faster")
+
+    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma) -> Profile:
+        inp = self.inp
+        sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
+        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * sv], [aa * sa]
+        inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
+        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
+        inp.minimum_duration = None if T is None else float(T) / sigma
+        traj = Trajectory(1)
+        try:
+            r = self.otg.calculate(inp, traj)
+        except RuckigError as exc:
+            raise _Numerical(f"no jerk-limited connection: {exc}".strip()) from None
+        except ValueError as exc:  # a Result code the Python enum lacks: -101 is the duration cap
+            if "-101" in str(exc):
+                raise _TooLong from None
+            raise _Numerical(f"no jerk-limited connection: Ruckig: {exc}") from None
+        prof = traj.profiles[0][0]
+        if r in _OK and (prof.brake.duration > 0 or prof.accel.duration > 0):
+            # Ruckig had to brake first: the start (or target) state drives the velocity
+            # past its limit under the jerk limit, so no connection within the limits exists
+            raise NoConnection(f"no jerk-limited connection from (v={va:.6g}, a={aa:.6g}) to (v={vb:.6g}, "
+                               f"a={ab:.6g}) within V={V:.6g} under J={J:.6g}")
+        if r not in _OK:
+            raise _Numerical(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
+                               f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
+                               f"({r})")
+        f = 1.0 / s
+        return Profile(float(traj.duration) * sigma, np.array(prof.t[:7]) * sigma,
+                       np.array(prof.j[:7]) * (f / sigma ** 3), pa + np.array(prof.p[:7]) * f,
+                       np.array(prof.v[:7]) * (f / sigma), np.array(prof.a[:7]) * (f / sigma ** 2))
+
+
+class _TooLong(Exception):
+    """Ruckig's Result -101: the profile is longer than it computes."""
+
+
+class _Numerical(Exception):
+    """Ruckig failed to compute a profile that exists (or that may exist)."""
+
+
+LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
+
+
+def _estimate(d, va, vb, V, A) -> float:
+    """A rough duration of a connection (coasting at V plus braking from the end speeds)."""
+    return d / V + (abs(va) + abs(vb)) / A + 2.0 * V / A
+
+
+_local = threading.local()  # one Ruckig instance per thread: its buffers are reused per call
+_all: list = []  # every thread's solver, to release at exit
+
+
+def _solver() -> _Solver:
+    s = getattr(_local, "solver", None)
+    if s is None:
+        s = _local.solver = _Solver()
+        _all.append(s)
+    return s
+
+
+@atexit.register
+def _release():
+    """Drop the Ruckig objects before the interpreter tears the extension down (nanobind
+    reports objects still alive at exit as leaks)."""
+    for s in _all:
+        s.otg = s.inp = None
+    _all.clear()
+    _local.__dict__.clear()
+
+
+def _end_position(prof: Profile, pa, va, aa) -> float:
+    """End position of a profile integrated from the start state with its phase durations
+    and jerks."""
+    p, v, a = pa, va, aa
+    for t, j in zip(prof.t, prof.j):
+        p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
+    return p
+
+
+def min_time(pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    """Shortest duration of a jerk-limited connection."""
+    return float(_solver().solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
+
+
+
+
+def _profile(T, pa, va, aa, pb, vb, ab, V, A, J) -> Profile:
+    if T > 0 and va == vb == aa == ab == 0.0:
+        # Rest to rest: the shortest move slowed down to T (t -> c t divides v, a, j by c,
+        # c^2, c^3 and keeps both ends at rest). It is monotone, so it stays between its
+        # via-points; Ruckig's own profile at a long fixed duration need not be (under
+        # J = 0.004 one swung 24,000 rad out and back).
+        fast = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None)
+        c = T / fast.duration if fast.duration > 0 else 1.0
+        return fast if c <= 1.0 else Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
+    return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+
+
+def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
+    """The connection of duration >= T (exactly T unless T lies in a blocked interval):
+    returns (durations (P,), coeffs (P, 4), duration)."""
+    if T > 0 and pa == pb and va == vb == aa == ab == 0.0:  # at rest throughout
+        return np.array([float(T)]), np.array([[pa, 0.0, 0.0, 0.0]]), float(T)
+    prof = _profile(T, pa, va, aa, pb, vb, ab, V, A, J)
+    # Ruckig meets the target position to its own precision (~1e-8); aiming at the target
+    # shifted by the miss and solving again brings the miss down to rounding.
+    aim = pb
+    miss = pb - _end_position(prof, pa, va, aa)
+    for _ in range(3):
+        if abs(miss) <= 1e-13 * (1.0 + abs(pb)):
+            break
+        try:
+            again = _profile(T, pa, va, aa, aim + miss, vb, ab, V, A, J)
+        except NoConnection:
+            break
+        miss2 = pb - _end_position(again, pa, va, aa)
+        if abs(miss2) >= abs(miss) or abs(again.duration - prof.duration) > 1e-9 * (1.0 + prof.duration):
+            break
+        prof, aim, miss = again, aim + miss, miss2
+    keep = [i for i in range(7) if prof.t[i] > 0]
+    if not keep:
+        return np.array([0.0]), np.array([[pa, va, aa / 2.0, 0.0]]), prof.duration
+    durs = np.array([prof.t[i] for i in keep])
+    jerks = np.array([prof.j[i] for i in keep])
+    # The phases must add up to the duration the synchronisation uses: the trajectory's
+    # builder anchors the last piece at the via instant and would take up a difference
+    # (1e-12 s from Ruckig) by shifting that piece's origin, i.e. a jump of J x 1e-12 in
+    # acceleration. The longest phase absorbs it (preferably one of constant acceleration).
+    flat = np.flatnonzero(jerks == 0.0)
+    i_long = int(flat[np.argmax(durs[flat])]) if len(flat) else int(np.argmax(durs))
+    total = float(T) if T > 0 and abs(prof.duration - T) <= 1e-9 * T else prof.duration
+    durs[i_long] += total - durs.sum()
+    # Ruckig's phase durations are exact to about 1e-12 s only, so its phase states disagree
+    # with the integration of its own jerks by J x 1e-12 in acceleration: a stiff jerk limit
+    # (J / A of 1e5 and more) showed acceleration jumps of 1e-7 A between phases. The pieces
+    # are therefore integrated exactly from the start state, and the longest phase of
+    # non-zero jerk takes up the end acceleration (its jerk changes by about 1e-12 / its
+    # duration, relative; a short last phase would have changed by far more).
+    ramps = np.flatnonzero(jerks != 0.0)
+    if len(ramps):
+        i = int(ramps[np.argmax(durs[ramps])])
+        jerks[i] += (ab - (aa + float(np.dot(durs, jerks)))) / durs[i]
+    cfs = np.empty((len(durs), 4))
+    p, v, a = pa, va, aa
+    for k, (t, j) in enumerate(zip(durs, jerks)):
+        cfs[k] = (p, v, a / 2.0, j / 6.0)
+        p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
+    # What is left of the position miss: a linear correction in time puts the end exactly on
+    # the target (it adds delta/T to the velocity, a few 1e-10, and leaves acceleration and
+    # jerk unchanged).
+    delta = pb - p
+    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+    cfs[:, 0] += delta * starts / total
+    cfs[:, 1] += delta / total
+    return durs, cfs, total
+
+
+# ---- the stretches of a plan with these connections (section III.4) -------------------------
+
+def pair_accelerations(pairs: PairSet):
+    """Acceleration at the start and at the end of every kept pair, (n, N) each."""
+    return poly.acceleration(pairs.cA, 0.0), poly.acceleration(pairs.cB, pairs.dB)
+
+
+def _limits(x, n, N):
+    return np.broadcast_to(np.asarray(x, float), (n - 1, N))
+
+
+class _Ends:
+    def __init__(self, pairs: PairSet):
+        self.p = pairs
+        self.a_start, self.a_end = pair_accelerations(pairs)
+
+    def __call__(self, k, j):
+        p = self.p
+        return (p.p_end[k, j], p.v_end[k, j], self.a_end[k, j], p.p_start[k + 1, j], p.v_start[k + 1, j],
+                self.a_start[k + 1, j])
+
+
+def _duration(T, ends, V, A, J) -> float:
+    return profile(T, *ends, V, A, J)[2]
+
+
+def _tagged(f, k, j, *args):
+    """f(*args), with the (connection, joint) recorded on a NoConnection."""
+    try:
+        return f(*args)
+    except NoConnection as exc:
+        exc.where = (k, j)
+        raise
+
+
+def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
+    n, N = pairs.dA.shape
+    V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
+    ends = _Ends(pairs)
+    before, after = pairs.before_via(), pairs.after_via()
+    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
+                     for k in range(n - 1)]).reshape(n - 1, N)
+    own = pairs.duration.sum(0) + cmin.sum(0)
+    if mode == "constrained":
+        conn = np.zeros((n - 1, N))
+        S = np.zeros(n - 1)
+        for k in range(n - 1):
+            fixed = after[k] + before[k + 1]
+            s = float(np.max(fixed + cmin[k]))
+            for _ in range(10 * N + 10):
+                moved = False
+                for j in range(N):
+                    want = s - fixed[j]
+                    got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
+                    if got > want * (1 + 1e-12) + 1e-12:
+                        s = fixed[j] + got
+                        moved = True
+                if not moved:
+                    break
+            S[k] = s
+            conn[k] = np.maximum(s - fixed, cmin[k])
+        via = np.concatenate([[0.0], np.cumsum(S)])
+        return Timing(conn, np.tile(via, (N, 1)), np.zeros(N), float(via[-1]), own)
+    T = float(own.max())
+    conn = cmin.copy()
+    dwell = np.zeros(N)
+    for j in range(N):
+        extra = T - own[j]
+        if extra <= 0:
+            continue
+        w = cmin[:, j] / cmin[:, j].sum() if cmin[:, j].sum() > 0 else np.full(n - 1, 1.0 / (n - 1))
+        left = extra
+        for k in np.argsort(-w):
+            want = cmin[k, j] + min(left, w[k] * extra)
+            got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
+            if got - cmin[k, j] <= left * (1 + 1e-12):
+                conn[k, j] = got
+                left -= got - cmin[k, j]
+        dwell[j] = left if left > 1e-9 * max(T, 1.0) else 0.0
+    seg = after[:-1] + conn + before[1:]
+    via = np.concatenate([np.zeros((1, N)), np.cumsum(seg, axis=0)]).T
+    return Timing(conn, via, dwell, T, own)
+
+
+def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim) -> ConnectionTable:
+    n, N = pairs.dA.shape
+    V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
+    ends = _Ends(pairs)
+    durs = np.zeros((n - 1, N, P_MAX))
+    coeffs = np.zeros((n - 1, N, P_MAX, 4))
+    count = np.zeros((n - 1, N), np.int64)
+    for k in range(n - 1):
+        for j in range(N):
+            d, c, _ = _tagged(profile, k, j, timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j])
+            m = len(d)
+            durs[k, j, :m], coeffs[k, j, :m], count[k, j] = d, c, m
+    return ConnectionTable(durs, coeffs, count, np.zeros((n - 1, N), bool))

@@ -1,0 +1,94 @@
+"""What a connection order produces: the timing of the stretches and the table of
+connection pieces (the same for C1 and C2), and the position bounds check on them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..errors import InfeasibleProblem
+from ..poly import position_range_scalar
+
+
+class NoConnection(InfeasibleProblem):
+    """No jerk-limited connection exists between two states (one of them cannot be brought
+    within the velocity limit under the jerk limit); ``where`` = (connection, joint)."""
+
+    where: tuple[int, int] | None = None
+
+
+@dataclass
+class Timing:
+    conn_durations: np.ndarray  # (n-1, N)
+    via_times: np.ndarray  # (N, n)
+    dwell: np.ndarray  # (N,) rest at the end (unconstrained mode only)
+    total_time: float
+    own_totals: np.ndarray  # (N,) each joint's own minimum with these pairs
+
+
+def connection_limits(vlim, alim, n: int, N: int):
+    """Velocity and acceleration limits of every connection, (n-1, N): the joints' limits
+    (N,), or per-connection limits lowered by the dynamic scaling (section III.7)."""
+    return (np.broadcast_to(np.asarray(vlim, float), (n - 1, N)),
+            np.broadcast_to(np.asarray(alim, float), (n - 1, N)))
+
+
+@dataclass
+class Connection:
+    """A connection as pieces: durations (P,) and local coefficients (P, 4)."""
+
+    durations: np.ndarray
+    coeffs: np.ndarray
+    kind: str  # "quadratic" (the report's exact fit) or "ramp" (ramp-coast-ramp)
+
+
+@dataclass
+class ConnectionTable:
+    """All connection profiles of a plan as arrays: connection (k, j) is made of the
+    first ``count[k, j]`` pieces, ``durations[k, j, p]`` long with local coefficients
+    ``coeffs[k, j, p]``; ``quadratic[k, j]`` when it is the report's exact quadratic.
+    ``table[k][j]`` gives it as a :class:`Connection`."""
+
+    durations: np.ndarray  # (n-1, N, 3)
+    coeffs: np.ndarray  # (n-1, N, 3, 4)
+    count: np.ndarray  # (n-1, N)
+    quadratic: np.ndarray  # (n-1, N) bool
+
+    def __len__(self):
+        return self.count.shape[0]
+
+    def connection(self, k: int, j: int) -> Connection:
+        c = int(self.count[k, j])
+        return Connection(self.durations[k, j, :c].copy(), self.coeffs[k, j, :c].copy(),
+                          "quadratic" if self.quadratic[k, j] else "ramp")
+
+    def __getitem__(self, k: int) -> list[Connection]:
+        return [self.connection(k, j) for j in range(self.count.shape[1])]
+
+
+def out_of_bounds(conns: ConnectionTable, lower, upper) -> list[tuple[int, int]]:
+    """(stretch, joint) of every connection that leaves the position bounds."""
+    lower, upper = np.asarray(lower, float), np.asarray(upper, float)
+    lo, hi = position_ranges_kernel(conns.durations, conns.coeffs, conns.count)
+    tol = 1e-12 * (1.0 + np.abs(upper - lower))
+    bad = (lo < lower - tol) | (hi > upper + tol)
+    return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
+
+
+@njit(cache=True)
+def position_ranges_kernel(durs, coeffs, count):
+    """Exact (min, max) position of every connection of a table's arrays (cubic pieces)."""
+    K, N = count.shape
+    lo, hi = np.full((K, N), np.inf), np.full((K, N), -np.inf)
+    for k in range(K):
+        for j in range(N):
+            a, b = lo[k, j], hi[k, j]
+            for p in range(count[k, j]):
+                c = coeffs[k, j, p]
+                x, y = position_range_scalar(c[0], c[1], c[2], c[3], 0.0, durs[k, j, p])
+                a, b = min(a, x), max(b, y)
+            lo[k, j], hi[k, j] = a, b
+    return lo, hi

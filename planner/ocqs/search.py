@@ -1,0 +1,402 @@
+"""Section III.6: the search over the outer knots of every pair.
+
+New trajectories are made by shifting the outer knots of the pairs (never the via-points),
+refitting the one global spline (III.1), contracting and scaling (III.2-III.3); a pair of
+the new fit replaces the kept one when it shortens the trajectory. Phases use the steps
+theta_div, theta_div/10, theta_div/100 ... and stop once a phase improves the joint's
+total by less than ``tol``.
+
+Departures from the report, with reasons in docs/ALGORITHM.md ("The search"):
+- each end-point is varied on its own: a new trajectory shifts both outer knots of every
+  pair in the same direction (+-u*step) or in opposite directions (+-u*step apart), so
+  four searched paths per increment u; each pair keeps its own accepted offset, and a new
+  phase starts from it (the report's "start position theta_add^{u_i}");
+- the acceptance test (eqs. 42-45) uses the exact connection times on both sides of the
+  pair with the kept neighbours (connection before + pair + connection after), so the
+  joint's total never increases; pairs are updated even-then-odd so that neighbours are
+  fixed while a pair is judged;
+- the stop pair (at rest on the via-point) is always a candidate.
+
+All joints are searched at once (columns of one spline solve) with their own phases.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from ..connections.c1 import constrained_total, min_time, min_time_scalar, next_feasible_scalar
+from .layout import ClampedSpline, knot_positions, knot_times
+from .pairs import PairSet, build_pair_rows, pair_coeffs, stop_pairs
+
+N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
+MAX_PHASES = 8
+MAX_ROUNDS = 4
+PATIENCE = 3
+
+
+@dataclass
+class SearchStats:
+    phases: np.ndarray  # (N,) search phases per joint
+    paths: np.ndarray  # (N,) searched paths per joint
+    initial_total: np.ndarray  # (N,) each joint's own time with the initial fit
+    final_total: np.ndarray  # (N,) after the search
+
+
+class Fitter:
+    """The layout of one problem: knot times, base knots, limits, one spline matrix."""
+
+    def __init__(self, via, intervals, vlim, alim, jlim, lower, upper):
+        self.via = np.asarray(via, float)
+        self.n, self.N = self.via.shape
+        self.t = knot_times(intervals)
+        self.h = np.diff(self.t)
+        self.spline = ClampedSpline(self.t)
+        self.base = knot_positions(self.via)
+        self.vlim, self.alim, self.jlim = (np.asarray(x, float) for x in (vlim, alim, jlim))
+        self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        n = self.n
+        self.left = 3 * np.arange(n)  # left outer knot of pair k (k >= 1)
+        self.right = 3 * np.arange(n) + 2  # right outer knot of pair k (k <= n-2)
+        self.stops = stop_pairs(self.via)
+        st = self.stops
+        self.stop6 = np.stack([st.dA, st.dB, st.p_start, st.v_start, st.p_end, st.v_end])
+
+    def fit(self, o_same: np.ndarray, o_apart: np.ndarray, cols: np.ndarray, rows=None, need=None) -> PairSet:
+        """Pairs of the spline whose pair k has its outer knots shifted by the offsets.
+
+        ``o_same``/``o_apart`` are (n, K), ``cols`` (K,) the joint of every column; only
+        the pairs in ``rows`` are contracted and scaled (all by default), and with ``need``
+        (len(rows), K) only those entries. Pairs that leave the position bounds are
+        replaced by stop pairs (in the kernel of build_pairs).
+        """
+        lo, hi = self.lower[cols], self.upper[cols]
+        th = _shifted_knots(self.base, np.asarray(cols, np.int64), np.ascontiguousarray(o_same, float),
+                            np.ascontiguousarray(o_apart, float), lo, hi)
+        th, M = self.spline.solve(th, overwrite=True)
+        rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
+        pc = pair_coeffs(th, M, self.h, rows)
+        pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
+                                   hi, self.via[:, cols], need)
+        return pairs
+
+    def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
+        """Shortest connection between consecutive pairs, (n-1, K)."""
+        return min_time(pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:],
+                        self.vlim[cols], self.alim[cols])
+
+    def totals(self, pairs: PairSet, cols) -> np.ndarray:
+        return pairs.duration.sum(axis=0) + self.connection_times(pairs, cols).sum(axis=0)
+
+
+def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
+            live, rows):
+    """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
+    pair's neighbours are fixed while it is judged; only the pairs of one parity are
+    evaluated at a time).
+
+    Unconstrained mode judges a pair by its joint's own time: connection before + pair +
+    connection after. Constrained mode judges it by the synchronised time of the two
+    stretches it belongs to, S_{k-1} + S_k, where S is the slowest joint's stretch and
+    the joint's own stretch is taken at its next feasible duration (a fixed-duration
+    connection can have a gap); there one joint per pair changes at a time (the one that
+    gains most), in two sweeps, so the others' stretches stay fixed while it is judged.
+    The candidates are the fitted pairs ``fitted`` (len(rows), len(fcols)): column i is
+    candidate fcols[i] // N of joint fcols[i] % N (only the columns of active joints are
+    fitted), and the stop pair (candidate C-1); the kept pair is judged as one more
+    candidate (index C); joints whose search has ended (``active`` False) keep their
+    pairs. The judging runs in :func:`_accept_kernel`. ``cur`` is updated in place.
+    Returns it, the chosen candidate index (n, N), -1 where kept, and the pairs some
+    candidate improved.
+    """
+    n, N = cur.dA.shape
+    R = len(rows)
+    where = np.full(n, -1)
+    where[rows] = np.arange(R)  # position of a pair in the candidate arrays
+    cand6 = np.zeros((6, R, C * N))
+    for f, name in enumerate(("dA", "dB", "p_start", "v_start", "p_end", "v_end")):
+        cand6[f][:, fcols] = getattr(fitted, name)
+    cand6[:, :, (C - 1) * N:] = fitter.stop6[:, rows]
+    choice, improvable = _accept_kernel(cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end, cand6,
+                                        where, np.asarray(rows, np.int64), C, active, live, fitter.vlim,
+                                        fitter.alim, mode != "unconstrained")
+    k, j = np.nonzero(choice >= 0)
+    if k.size == 0:
+        return cur, choice, improvable
+    c = choice[k, j]
+    fit = c < C - 1
+    pos = np.full(C * N, -1)
+    pos[fcols] = np.arange(len(fcols))
+    kf, jf = k[fit], j[fit]
+    r, x = where[kf], pos[c[fit] * N + jf]
+    ks, js = k[~fit], j[~fit]
+    for name in ("cA", "cB", "pmin", "pmax", "vanished", "stop"):
+        a = getattr(cur, name)
+        a[kf, jf] = getattr(fitted, name)[r, x]
+        a[ks, js] = getattr(fitter.stops, name)[ks, js]
+    return cur, choice, improvable
+
+
+def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode: str = "constrained"):
+    """Initial fit, then (when enabled) the phased search. Returns the kept pairs (n, N)
+    and the per-joint statistics."""
+    n, N = fitter.n, fitter.N
+    cols = np.arange(N)
+    zeros = np.zeros((n, N))
+    kept = fitter.fit(zeros, zeros, cols)  # fresh arrays: the search updates them in place
+    initial = fitter.totals(kept, cols)
+    progress = initial.copy() if mode == "unconstrained" else \
+        np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
+    phases = np.zeros(N, int)
+    paths = np.ones(N, int)  # the initial fit is the first path
+    if not enabled or n < 2:
+        return kept, SearchStats(phases, paths, initial, initial.copy())
+
+    span = np.where(np.isfinite(fitter.upper - fitter.lower), fitter.upper - fitter.lower,
+                    4.0 * np.ptp(fitter.via, axis=0) + theta_div)
+    o_same, o_apart = zeros.copy(), zeros.copy()
+    base_same, base_apart = o_same.copy(), o_apart.copy()
+    theta_div = np.broadcast_to(np.asarray(theta_div, float), (N,)).copy()  # one step per joint
+    step = theta_div.copy()
+    u = np.ones(N)
+    active = np.ones(N, bool)
+    live = np.ones((n, N), bool)
+    idle = np.zeros((n, N), int)
+    total = progress.copy()
+    phase_start = total.copy()
+    signs = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], float)  # (same, apart) per direction
+    C = N_DIRECTIONS + 1
+    allcols = np.tile(cols, N_DIRECTIONS)
+    rounds, round_start = 1, float(total.max())
+    for _ in range(100000):
+        if not active.any():
+            # A new round from theta_div while the previous one still gained (the
+            # accepted pairs changed the neighbourhood every pair is judged in).
+            if rounds >= MAX_ROUNDS or round_start - float(total.max()) < tol:
+                break
+            rounds, round_start = rounds + 1, float(total.max())
+            active[:] = True
+            step[:], u[:] = theta_div, 1
+            live[:] = True
+            idle[:] = 0
+            base_same, base_apart = o_same.copy(), o_apart.copy()
+            phase_start = total.copy()
+        d = (u * step)[None, :]
+        cs = np.concatenate([base_same + s[0] * d for s in signs], axis=1)
+        ca = np.concatenate([base_apart + s[1] * d for s in signs], axis=1)
+        rows = np.flatnonzero((live & active[None, :]).any(axis=1))
+        # Only the active joints' candidates can be taken (the others are not judged).
+        fcols = np.flatnonzero(active[allcols])
+        need = live[rows][:, allcols[fcols]]  # the (pair, joint) entries that are judged
+        fitted = fitter.fit(cs[:, fcols], ca[:, fcols], allcols[fcols], rows, need)
+        kept, choice, improvable = _accept(fitter, kept, fitted, fcols, C, active, mode, live, rows)
+        idle = np.where(improvable, 0, idle + 1)
+        live &= idle < PATIENCE
+        chosen_fit = (choice >= 0) & (choice < N_DIRECTIONS)
+        ci = np.clip(choice, 0, N_DIRECTIONS - 1)
+        o_same = np.where(chosen_fit, base_same + signs[ci, 0] * d, o_same)
+        o_apart = np.where(chosen_fit, base_apart + signs[ci, 1] * d, o_apart)
+        paths[active] += N_DIRECTIONS
+        new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
+            np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
+        exchanged = (choice >= 0).any(axis=0) & live.any(axis=0) & active
+        total = np.where(active, new_total, total)
+        u = np.where(exchanged, u + 1, u)
+        # The first phase of a round may go as far as the joint's range; a later phase
+        # refines between two increments of the one before (eq. 47), so 10 steps of it.
+        u_max = np.where(step >= theta_div, span / step, 10.0)
+        end_phase = active & (~exchanged | (u > u_max))
+        for j in np.flatnonzero(end_phase):
+            phases[j] += 1
+            gain = phase_start[j] - total[j]
+            if (phases[j] >= 2 and gain < tol) or phases[j] >= MAX_PHASES:
+                active[j] = False
+                continue
+            step[j] /= 10.0
+            u[j] = 1
+            live[:, j] = True
+            idle[:, j] = 0
+            base_same[:, j], base_apart[:, j] = o_same[:, j], o_apart[:, j]
+            phase_start[j] = total[j]
+    return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
+
+
+@njit(cache=True)
+def _shifted_knots(base, cols, o_same, o_apart, lo, hi):
+    """The knots of the fit of :meth:`Fitter.fit`, (m, K): the base knots of the columns'
+    joints, pair k's left outer knot (3k, k >= 1) moved by o_same - o_apart and its right
+    one (3k+2, k <= n-2) by o_same + o_apart, clipped to the bounds (as np.clip), the first
+    knot kept."""
+    n, K = o_same.shape
+    m = base.shape[0]
+    th = np.empty((m, K))
+    for i in range(m):
+        k, r = i // 3, i % 3
+        for j in range(K):
+            x = base[i, cols[j]]
+            if r == 0 and k >= 1:
+                x = x + (o_same[k, j] - o_apart[k, j])
+            elif r == 2 and k <= n - 2:
+                x = x + (o_same[k, j] + o_apart[k, j])
+            if not np.isnan(x):  # numpy's clip: min(max(x, lo), hi), NaN kept
+                x = x if x > lo[j] else lo[j]
+                x = x if x < hi[j] else hi[j]
+            th[i, j] = x if i > 0 else base[0, cols[j]]
+    return th
+
+
+@njit(cache=True, inline="always")
+def _others_max(st, k, j, N):
+    """The largest stretch of row k over the joints other than j (0 for one joint)."""
+    m = 0.0
+    first = True
+    for i in range(N):
+        if i != j and (first or st[k, i] > m):
+            m, first = st[k, i], False
+    return m
+
+
+@njit(cache=True)
+def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained):
+    """The decisions of :func:`_accept` (one connection at a time, compiled).
+
+    ``dA, dB, ps, vs, pe, ve`` (n, N): durations and end states of the kept pairs, updated
+    in place; ``cand`` (6, len(rows), C*N): the same of the candidates (candidate c of
+    joint j in column c*N + j). Returns the chosen candidate (n, N), -1 where kept, and the
+    improvable mask.
+
+    Only the joints that can take a candidate (active, pair live) are judged. A pair's
+    judgement depends on the kept pairs k-1, k, k+1 only (its connections and the two
+    stretches it belongs to), so a pass re-judges it only if one of them changed since its
+    last judgement; otherwise it would come to the same values, and those did not change
+    the pair then.
+    """
+    n, N = dA.shape
+    choice = np.full((n, N), -1, np.int64)
+    improvable = np.zeros((n, N), np.bool_)
+    Ck = C + 1
+    lk = np.empty((n, Ck, N))
+    own = np.zeros((n, Ck, N))  # the joint's own time of the two stretches (the tie-break)
+    st = np.empty((max(n - 1, 1), N))
+    bef = np.empty((n, N))
+    aft = np.empty((n, N))
+    sweeps = 2 if constrained else 1
+    judged = np.full(n, -1, np.int64)  # pass of a pair's last judgement
+    changed_in = np.full(n, -1, np.int64)  # pass in which a pair last changed
+    npass = -1
+    for _ in range(sweeps):
+        changed = False
+        for parity in range(2):
+            npass += 1
+            if constrained:
+                # The stretches of the kept pairs: all of them at the start, then only
+                # those next to a pair that changed in the pass before (same values).
+                for k in range(n):
+                    if npass == 0 or changed_in[k] == npass - 1:
+                        for j in range(N):
+                            kd = dA[k, j] + dB[k, j]
+                            bef[k, j] = 0.0 if k == 0 else (kd if k == n - 1 else dA[k, j])
+                            aft[k, j] = kd if k == 0 else (0.0 if k == n - 1 else dB[k, j])
+                for k in range(n - 1):
+                    if npass == 0 or changed_in[k] == npass - 1 or changed_in[k + 1] == npass - 1:
+                        for j in range(N):
+                            conn = min_time_scalar(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], V[j], A[j])
+                            st[k, j] = aft[k, j] + conn + bef[k + 1, j]
+            any_better = False
+            for k in rows:
+                if k % 2 != parity:
+                    continue
+                r = where[k]
+                kp, kn = max(k - 1, 0), min(k + 1, n - 1)
+                if judged[k] >= 0 and changed_in[kp] < judged[k] and changed_in[k] < judged[k] \
+                        and changed_in[kn] < judged[k]:
+                    continue
+                judged[k] = npass
+                for j in range(N):
+                    if not (active[j] and live[k, j]):
+                        continue
+                    prev_o = _others_max(st, k - 1, j, N) if constrained and k > 0 else 0.0
+                    next_o = _others_max(st, k, j, N) if constrained and k < n - 1 else 0.0
+                    for c in range(Ck):
+                        if c < C:
+                            x = c * N + j
+                            cdA, cdB = cand[0, r, x], cand[1, r, x]
+                            cps, cvs, cpe, cve = cand[2, r, x], cand[3, r, x], cand[4, r, x], cand[5, r, x]
+                        else:
+                            cdA, cdB, cps, cvs, cpe, cve = dA[k, j], dB[k, j], ps[k, j], vs[k, j], pe[k, j], ve[k, j]
+                        dur = cdA + cdB
+                        total = 0.0
+                        if not constrained:
+                            if k > 0:
+                                total = min_time_scalar(pe[kp, j], ve[kp, j], cps, cvs, V[j], A[j])
+                            total = total + dur
+                            if k < n - 1:
+                                total = total + min_time_scalar(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
+                        else:
+                            kbef = 0.0 if k == 0 else (dur if k == n - 1 else cdA)
+                            kaft = dur if k == 0 else (0.0 if k == n - 1 else cdB)
+                            if k > 0:
+                                kin = min_time_scalar(pe[kp, j], ve[kp, j], cps, cvs, V[j], A[j])
+                                fp = aft[kp, j] + kbef
+                                tp = next_feasible_scalar(max(prev_o, fp + kin) - fp, pe[kp, j], ve[kp, j], cps, cvs,
+                                                    V[j], A[j], kin)
+                                total = max(prev_o, fp + tp)
+                                own[k, c, j] = fp + kin
+                            if k < n - 1:
+                                kout = min_time_scalar(cpe, cve, ps[kn, j], vs[kn, j], V[j], A[j])
+                                fn = kaft + bef[kn, j]
+                                tn = next_feasible_scalar(max(next_o, fn + kout) - fn, cpe, cve, ps[kn, j], vs[kn, j],
+                                                    V[j], A[j], kout)
+                                total = total + max(next_o, fn + tn)
+                                own[k, c, j] += fn + kout
+                        lk[k, c, j] = total
+            # decide (after all pairs of this parity are judged with the same neighbours)
+            for k in rows:
+                if k % 2 != parity or judged[k] != npass:
+                    continue
+                bj, bgain, bown, bbest = -1, -np.inf, -np.inf, 0
+                for j in range(N):
+                    if not (active[j] and live[k, j]):
+                        continue
+                    lc = lk[k, C, j]
+                    tie = 1e-12 * (1.0 + lc)
+                    best, lbest = 0, lk[k, 0, j]
+                    for c in range(1, C):
+                        if lk[k, c, j] < lbest - tie or (constrained and lk[k, c, j] <= lbest + tie
+                                                         and own[k, c, j] < own[k, best, j]):
+                            best, lbest = c, lk[k, c, j]
+                    better = lbest < lc - tie
+                    # Constrained: a candidate that keeps the synchronised time and shortens
+                    # the joint's own stretches is taken too, so that joints tied as the
+                    # slowest can improve one after the other (otherwise neither can).
+                    even = constrained and not better and lbest <= lc + tie and \
+                        own[k, best, j] < own[k, C, j] - 1e-9 * (1.0 + own[k, C, j])
+                    if better or even:
+                        improvable[k, j] = True
+                        if not constrained:
+                            _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, j, best, N)
+                            changed_in[k] = npass
+                            choice[k, j] = best
+                            any_better = True
+                        else:
+                            g, go = (lc - lbest, 0.0) if better else (0.0, own[k, C, j] - own[k, best, j])
+                            if g > bgain or (g == bgain and go > bown):
+                                bj, bgain, bown, bbest = j, g, go, best
+                if constrained and bj >= 0:
+                    _take(dA, dB, ps, vs, pe, ve, cand, where[k], k, bj, bbest, N)
+                    changed_in[k] = npass
+                    choice[k, bj] = bbest
+                    any_better = True
+            changed = changed or any_better
+        if not changed:
+            break
+    return choice, improvable
+
+
+@njit(cache=True, inline="always")
+def _take(dA, dB, ps, vs, pe, ve, cand, r, k, j, c, N):
+    x = c * N + j
+    dA[k, j], dB[k, j], ps[k, j] = cand[0, r, x], cand[1, r, x], cand[2, r, x]
+    vs[k, j], pe[k, j], ve[k, j] = cand[3, r, x], cand[4, r, x], cand[5, r, x]

@@ -1,0 +1,14 @@
+"""The optimal refinement (``refine: true``): OCQS's plan refined towards the time-optimal
+one under the same limits and continuity (docs/ALGORITHM.md, "Refinement").
+
+- :mod:`~planner.refine.extra`: the optional extra (casadi with IPOPT): ``available()``,
+  ``MISSING``;
+- :mod:`~planner.refine.transcription`: the direct transcription, its exact projection and
+  dilation, the torque rounds, ``refine_plan`` (never worse than OCQS's plan) and the
+  report type ``RefineReport``.
+"""
+
+from .extra import MISSING, available
+from .transcription import MAX_STEPS, STEPS, RefineReport, dilate, refine_plan, solve
+
+__all__ = ["MAX_STEPS", "MISSING", "STEPS", "RefineReport", "available", "dilate", "refine_plan", "solve"]

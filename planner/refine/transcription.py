@@ -1,0 +1,496 @@
+"""Refinement: from OCQS's plan towards the time-optimal one, under the same limits.
+
+A direct transcription (docs/ALGORITHM.md, "Refinement"): every stretch between two
+via-points is cut into M steps of equal duration T_k / M, and the control is constant on
+each step: the acceleration in C1 (so the pieces are quadratics, the report's |v|, |a|
+limits), the jerk in C2 (cubics, |v|, |a|, |j| limits and acceleration continuous). The
+states at the step nodes are variables too, tied by the exact integration of the control,
+so the program is sparse; the stretch durations T_k (shared by all joints in constrained
+mode, one set per joint in unconstrained mode) are variables, and the objective is their
+sum. IPOPT (through casadi, the optional ``refine`` extra) solves it from OCQS's plan
+sampled at the nodes.
+
+The solver's answer is not trusted. With its durations fixed, the via-point and rest
+conditions are linear in the controls: the controls are projected onto them (least
+norm), the pieces are integrated exactly, and the whole plan is dilated in time by the
+least factor that brings every exact extremum (:mod:`planner.poly`'s evaluation) within
+its limit. The caller keeps the refined plan only if the verifier passes it and it is
+faster than OCQS's.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Literal
+
+import numpy as np
+from pydantic import Field
+from pydantic.dataclasses import dataclass as pydantic_dataclass
+
+from .. import poly
+from ..errors import InvalidProblem
+from ..trajectory import Trajectory
+from .extra import MISSING
+
+STEPS = 20  # steps per stretch: 0.04 % (C1) and 0.09 % (C2) above the optimum on the report's case
+TIGHTEN = 1e-7  # relative margin on every limit inside the program; the dilation takes the rest
+MAX_ITER = 3000
+WALL_TIME = 8.0  # s of IPOPT per solve; its last iterate is then made exact like a converged one
+# One solve at a time per process: two threads in the same casadi solver crash the
+# process (a test does it), and IPOPT's MUMPS keeps global state.
+_LOCK = threading.Lock()
+MAX_STEPS = 12000  # stretches x steps x joints; a larger problem keeps OCQS's plan (the reason says so)
+
+
+@pydantic_dataclass
+class RefineReport:
+    """What the refinement did (``report.refine``, with ``refine: true``)."""
+
+    ocqs_time: float = Field(0.0, description="total time of the OCQS plan it started from (s)")
+    refined_time: float = Field(0.0, description="total time of the refined plan, kept or not (s); 0 if none was made")
+    gain: float = Field(0.0, description="seconds saved against the OCQS plan (0 when the OCQS plan is kept)")
+    compute_ms: float = 0.0
+    steps: int = Field(STEPS, description="steps per stretch of the transcription")
+    solver_status: str = ""
+    iterations: int = 0
+    dilation: float = Field(1.0, description="time factor (>= 1) applied to the solver's answer to meet every "
+                                             "limit exactly")
+    kept: Literal["refined", "ocqs"] = Field("ocqs", description="which plan the response carries")
+    reason: str = Field("", description="why the OCQS plan was kept, when it was")
+    torque_rounds: int = Field(0, description="re-solves with lowered limits on stretches over a torque limit")
+
+
+def _casadi():
+    try:
+        import casadi
+    except ImportError:
+        raise InvalidProblem(MISSING, field="refine") from None
+    return casadi
+
+
+# From a plan (OCQS's, or the previous solve of a torque round): IPOPT's warm-start
+# initialisation and a lower initial barrier with the probing oracle. IPOPT is not very
+# sensitive to its start on these programs (docs/ALGORITHM.md, "Refinement"); these
+# settings took the fewest iterations from OCQS's plans of those tried.
+WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.mu_oracle": "probing"}
+
+
+@lru_cache(maxsize=32)
+def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False):
+    """The transcription for S stretches, N joints, M steps per stretch, built once per
+    shape: the limits and via-points enter through the variable bounds only."""
+    ca = _casadi()
+    nT = S if shared else S * N
+    K = S * M
+    T = ca.SX.sym("T", nT)
+    P = ca.SX.sym("p", K + 1, N)
+    V = ca.SX.sym("v", K + 1, N)
+    A = ca.SX.sym("a", K + 1, N) if c2 else None
+    U = ca.SX.sym("u", K, N)
+    if shared:
+        h = ca.repmat(ca.kron(T / M, ca.DM.ones(M, 1)), 1, N)
+    else:
+        h = ca.kron(ca.reshape(T, S, N) / M, ca.DM.ones(M, 1))
+    p0, v0 = P[:-1, :], V[:-1, :]
+    if c2:
+        a0 = A[:-1, :]
+        g = [P[1:, :] - (p0 + h * (v0 + h * (a0 / 2 + h * U / 6))),
+             V[1:, :] - (v0 + h * (a0 + h * U / 2)),
+             A[1:, :] - (a0 + h * U)]
+    else:
+        g = [P[1:, :] - (p0 + h * (v0 + h * U / 2)), V[1:, :] - (v0 + h * U)]
+    blocks = [T, ca.vec(P), ca.vec(V)] + ([ca.vec(A)] if c2 else []) + [ca.vec(U)]
+    x = ca.vertcat(*blocks)
+    nlp = {"x": x, "f": ca.sum1(T), "g": ca.vertcat(*[ca.vec(e) for e in g])}
+    opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITER,
+            "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11, "ipopt.bound_relax_factor": 0.0,
+            "ipopt.mu_strategy": "adaptive", "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {})}
+    return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0]
+
+
+class _Layout:
+    """Index bookkeeping of the decision vector: T, P, V, (A), U, column-major blocks."""
+
+    def __init__(self, S, N, M, c2, shared):
+        self.S, self.N, self.M, self.c2, self.shared = S, N, M, c2, shared
+        K = S * M
+        self.nT = S if shared else S * N
+        sizes = [self.nT, (K + 1) * N, (K + 1) * N] + ([(K + 1) * N] if c2 else []) + [K * N]
+        self.offsets = np.concatenate([[0], np.cumsum(sizes)])
+        self.size = int(self.offsets[-1])
+
+    def block(self, x, i, rows):
+        return x[self.offsets[i]:self.offsets[i + 1]].reshape(self.N, rows).T  # casadi vec is column-major
+
+    def pack(self, T, P, V, Aa, U):
+        parts = [np.ravel(T, order="F"), P.T.ravel(), V.T.ravel()] + ([Aa.T.ravel()] if self.c2 else []) + [U.T.ravel()]
+        return np.concatenate(parts)
+
+    def unpack(self, x):
+        K = self.S * self.M
+        T = x[:self.nT]
+        T = T if self.shared else T.reshape(self.N, self.S).T  # (S, N), casadi reshape is column-major
+        P, V = self.block(x, 1, K + 1), self.block(x, 2, K + 1)
+        Aa = self.block(x, 3, K + 1) if self.c2 else None
+        U = self.block(x, 4 if self.c2 else 3, K)
+        return T, P, V, Aa, U
+
+
+def _durations(T, S, N, shared):
+    """Stretch durations as an (S, N) array."""
+    return np.repeat(np.asarray(T, float)[:, None], N, axis=1) if shared else np.asarray(T, float)
+
+
+def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_est):
+    """Variable bounds: limits tightened by TIGHTEN and divided per stretch by
+    ``stretch_scale`` (velocity / K, acceleration / K^2, jerk / K^3), via-points and rest
+    fixed.
+
+    Position bounds hold at the nodes only, so they are pulled in by A h^2 / 8, the most a
+    path with |p''| <= A can bulge beyond the chord of a step of duration h (h_est (K, N),
+    the expected step durations)."""
+    S, N, M, c2 = lay.S, lay.N, lay.M, lay.c2
+    K = S * M
+    f = 1.0 - TIGHTEN
+    ks = np.repeat(np.asarray(stretch_scale, float), M)[:, None]  # (K, 1) per step
+    # a node ends one step and starts the next: it takes the stricter of their factors
+    node_k = np.maximum(np.concatenate([ks, ks[-1:]]), np.concatenate([ks[:1], ks]))
+    inf = 1e20
+    lo = [np.ravel(T_min, order="F")]  # (S,) or (S, N), as the T block is laid out
+    hi = [np.full(lay.nT, inf)]
+    lower, upper = np.where(np.isfinite(lower), lower, -inf), np.where(np.isfinite(upper), upper, inf)
+    pl = lower * np.ones((K + 1, N))
+    pu = upper * np.ones((K + 1, N))
+    bulge = A[None, :] * np.asarray(h_est, float) ** 2 / 8.0
+    bulge = np.maximum(np.concatenate([bulge, bulge[-1:]]), np.concatenate([bulge[:1], bulge]))
+    pl, pu = pl + bulge, pu - bulge
+    pl, pu = np.minimum(pl, pu), np.maximum(pl, pu)
+    nodes = np.arange(0, K + 1, M)
+    pl[nodes], pu[nodes] = via, via
+    vb = f * V[None, :] / node_k * np.ones((K + 1, N))
+    vb[0] = vb[-1] = 0.0
+    # A via-point on a position bound: the path touches the bound there, so it is at rest
+    # and curves inward: v = 0, and the acceleration (C2: at the node; C1: the controls
+    # of both adjacent steps) points away from the bound.
+    on_hi = np.zeros((K + 1, N), bool)
+    on_lo = np.zeros((K + 1, N), bool)
+    on_hi[nodes] = via >= upper[None, :]
+    on_lo[nodes] = via <= lower[None, :]
+    vb[on_hi | on_lo] = 0.0
+    lo += [pl.T.ravel(), (-vb).T.ravel()]
+    hi += [pu.T.ravel(), vb.T.ravel()]
+    if c2:
+        ab = f * A[None, :] / node_k ** 2 * np.ones((K + 1, N))
+        ab[0] = ab[-1] = 0.0
+        ab_lo, ab_hi = -ab, ab.copy()
+        ab_hi[on_hi] = 0.0
+        ab_lo[on_lo] = 0.0
+        ub = f * J[None, :] / ks ** 3 * np.ones((K, N))
+        lo += [ab_lo.T.ravel(), (-ub).T.ravel()]
+        hi += [ab_hi.T.ravel(), ub.T.ravel()]
+    else:
+        ub = f * A[None, :] / ks ** 2 * np.ones((K, N))
+        u_lo, u_hi = -ub, ub.copy()
+        for on, bound in ((on_hi, u_hi), (on_lo, u_lo)):
+            step = on[:-1] | on[1:]  # the steps before and after such a node
+            bound[step] = 0.0
+        lo.append(u_lo.T.ravel())
+        hi.append(u_hi.T.ravel())
+    return np.concatenate(lo), np.concatenate(hi)
+
+
+def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
+    """The starting point: a trajectory sampled at the nodes of its own via instants
+    (OCQS's plan), or straight lines at constant speed over the given durations (cold)."""
+    S, N, M, c2 = lay.S, lay.N, lay.M, lay.c2
+    K = S * M
+    D = _durations(T_guess, S, N, lay.shared)
+    P = np.empty((K + 1, N))
+    Vv = np.zeros((K + 1, N))
+    Aa = np.zeros((K + 1, N))
+    for j in range(N):
+        if traj is not None:
+            vt = traj.via_times[j]
+            t = np.concatenate([np.linspace(vt[k], vt[k + 1], M + 1)[:-1] for k in range(S)] + [[vt[-1]]])
+            for arr, order in ((P, 0), (Vv, 1), (Aa, 2)):
+                arr[:, j] = traj.evaluate(t, order)[:, j]
+        else:
+            for k in range(S):
+                s = np.linspace(0.0, 1.0, M + 1)[:-1]
+                P[k * M:(k + 1) * M, j] = via[k, j] + s * (via[k + 1, j] - via[k, j])
+                Vv[k * M:(k + 1) * M, j] = (via[k + 1, j] - via[k, j]) / D[k, j]
+            P[-1, j] = via[-1, j]
+            Vv[[0, -1], j] = 0.0
+    h = np.repeat(D / M, M, axis=0)
+    U = np.diff(Aa, axis=0) / h if c2 else np.diff(Vv, axis=0) / h
+    T0 = np.asarray(T_guess, float)
+    if traj is not None:
+        # the controls made exact (via-points, rest) and the states integrated from them:
+        # the start satisfies the transcription's equalities
+        for j in range(N):
+            U[:, j] = _exact_controls(U[:, j], h[:, j], via[:, j], c2)
+            c = _pieces(U[:, j], h[:, j], via[:, j], c2)
+            P[:-1, j], Vv[:-1, j], Aa[:-1, j] = c[:, 0], c[:, 1], 2 * c[:, 2]
+            P[-1, j], Vv[-1, j], Aa[-1, j] = via[-1, j], 0.0, 0.0
+    elif c2:
+        Aa[[0, -1]] = 0.0  # straight lines: at rest, no acceleration, at both ends
+    return lay.pack(T0, P, Vv, Aa, U)
+
+
+def _exact_controls(u0, h, via_j, c2):
+    """The controls nearest u0 (least norm) meeting joint j's via-points exactly, with the
+    step durations h fixed: position at every stretch end, rest at the end (and zero
+    acceleration in C2). Linear in the controls: E u = b."""
+    K = len(u0)
+    M = K // (len(via_j) - 1)
+    # From rest, control i (held over step i, of duration h_i, ending tau before node m)
+    # moves the state at node m by: C1 (acceleration) p += h^2/2 + h tau, v += h;
+    # C2 (jerk) p += h^3/6 + h^2 tau/2 + h tau^2/2, v += h^2/2 + h tau, a += h.
+    t = np.concatenate([[0.0], np.cumsum(h)])
+    m = np.concatenate([np.arange(M, K + 1, M), [K]])  # via nodes 1..n-1, then the end again
+    tau = t[m][:, None] - t[1:][None, :]
+    before = np.arange(K)[None, :] < m[:, None]
+    hh = h[None, :]
+    if c2:
+        P = hh ** 3 / 6 + hh ** 2 * tau / 2 + hh * tau ** 2 / 2
+        rest = [hh ** 2 / 2 + hh * tau, hh * np.ones_like(tau)]
+    else:
+        P = hh ** 2 / 2 + hh * tau
+        rest = [hh * np.ones_like(tau)]
+    S = len(m) - 1
+    E = np.vstack([P[:S]] + [r[-1:] for r in rest]) * np.vstack([before[:S]] + [before[-1:]] * len(rest))
+    b = np.concatenate([via_j[1:] - via_j[0], np.zeros(len(rest))])
+    r = b - E @ u0
+    for _ in range(2):  # one more pass removes what rounding left of the first
+        u0 = u0 + E.T @ np.linalg.lstsq(E @ E.T, r, rcond=None)[0]
+        r = b - E @ u0
+    return u0
+
+
+def _pieces(u, h, via_j, c2):
+    """Exact integration of joint j's controls: the step pieces as cubic coefficients, the
+    start of every stretch snapped to its via-point (it is there to rounding)."""
+    K = len(u)
+    M = K // (len(via_j) - 1)
+    c = np.zeros((K, 4))
+    p, v, a = via_j[0], 0.0, 0.0
+    for i in range(K):
+        if i % M == 0:
+            p = via_j[i // M]
+        d = h[i]
+        if c2:
+            c[i] = (p, v, a / 2, u[i] / 6)
+            p, v, a = p + d * (v + d * (a / 2 + d * u[i] / 6)), v + d * (a + d * u[i] / 2), a + d * u[i]
+        else:
+            c[i] = (p, v, u[i] / 2, 0.0)
+            p, v = p + d * (v + d * u[i] / 2), v + d * u[i]
+    return c
+
+
+def _trajectory(D, U, via, M, c2, names) -> Trajectory:
+    """The exact plan of fixed stretch durations D (S, N) and controls U (K, N)."""
+    S, N = D.shape
+    breaks, coeffs, kinds, vts = [], [], [], []
+    for j in range(N):
+        h = np.repeat(D[:, j] / M, M)
+        if np.ptp(via[:, j]) == 0.0:  # a joint that never moves holds still exactly, not to the solver's 1e-17
+            u = np.zeros(len(h))
+        else:
+            u = _exact_controls(U[:, j].copy(), h, via[:, j], c2)
+        vt = np.concatenate([[0.0], np.cumsum(D[:, j])])
+        b = np.concatenate([vt[k] + np.arange(M) * D[k, j] / M for k in range(S)] + [[vt[-1]]])
+        breaks.append(b)
+        coeffs.append(_pieces(u, np.diff(b), via[:, j], c2))
+        kinds.append(["refined"] * len(u))
+        vts.append(vt)
+    T = max(v[-1] for v in vts)
+    for j in range(N):  # joints done early hold their last via-point (unconstrained mode)
+        if breaks[j][-1] < T:
+            breaks[j] = np.append(breaks[j], T)
+            coeffs[j] = np.vstack([coeffs[j], [via[-1, j], 0.0, 0.0, 0.0]])
+            kinds[j].append("dwell")
+    return Trajectory(breaks, coeffs, kinds, np.array(vts), list(names))
+
+
+def _dilation(traj: Trajectory, V, A, J) -> float:
+    """The least time factor c >= 1 that brings every exact |v|, |a|, |j| within its limit:
+    t -> c t divides them by c, c^2, c^3."""
+    c = 1.0
+    for j in range(traj.n_joints):
+        cj, dur = np.asarray(traj.coeffs[j]), np.diff(traj.breaks[j])
+        for d, L, p in ((1, V[j], 1), (2, A[j], 2), (3, J[j], 3)):
+            lo, hi = poly.range_of(cj, 0.0, dur, d)
+            r = float(np.max(np.maximum(np.abs(lo), np.abs(hi)))) / L
+            if r > 1.0:
+                c = max(c, r ** (1.0 / p))
+    return c * (1 + 4e-15) if c > 1.0 else 1.0
+
+
+def dilate(traj: Trajectory, c: float) -> Trajectory:
+    """The same path traversed c times slower: t -> c t on every piece (eqs. 18-27)."""
+    if c == 1.0:
+        return traj
+
+    return Trajectory([np.asarray(b) * c for b in traj.breaks], [poly.time_scale(np.asarray(x), c) for x in traj.coeffs],
+                      [list(k) for k in traj.kinds], np.asarray(traj.via_times) * c, list(traj.joint_names))
+
+
+@dataclass
+class Solution:
+    trajectory: Trajectory
+    status: str
+    iterations: int
+    dilation: float
+    durations: np.ndarray  # (S, N) before the dilation
+    x: np.ndarray  # the solver's decision vector (a warm start for a re-solve)
+
+
+def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
+          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0) -> Solution:
+    """One transcription solve and its exact, dilated plan.
+
+    via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
+    instants give the durations); otherwise ``T_guess`` (S,) or (S, N), straight lines.
+    ``stretch_scale`` (S,): per-stretch factors K >= 1 lowering the limits there
+    (velocity / K, acceleration / K^2, jerk / K^3), the dynamic scaling's lever.
+    ``margin`` scales the step durations of the start (of ``x0`` when given) for which the
+    position bounds are pulled in between nodes (0: the bounds hold at the nodes only).
+    """
+    via = np.asarray(via, float)
+    n, N = via.shape
+    S, c2, shared = n - 1, continuity == "C2", mode == "constrained"
+    lay = _Layout(S, N, steps, c2, shared)
+    warm = start is not None or x0 is not None
+    scale = np.ones(S) if stretch_scale is None else np.asarray(stretch_scale, float)
+    # no stretch can be faster than its largest displacement at top speed
+    T_min = np.abs(np.diff(via, axis=0)) / (V[None, :] / scale[:, None]) * (1 - 1e-12)
+    T_min = np.maximum(T_min.max(axis=1) if shared else T_min, 1e-9)
+    if x0 is None:
+        if start is not None:
+            vt = np.asarray(start.via_times, float)
+            D0 = np.diff(vt, axis=1).T  # (S, N)
+            T0 = D0[:, 0] if shared else D0
+        else:
+            T0 = np.asarray(T_guess, float)
+            if not shared and T0.ndim == 1:
+                T0 = np.repeat(T0[:, None], N, axis=1)
+        T0 = np.maximum(T0, T_min)
+        x0 = _initial(lay, start, via, T0)
+    D_est = _durations(lay.unpack(x0)[0], S, N, shared)
+    h_est = margin * np.repeat(D_est / steps, steps, axis=0)
+    lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est)
+    x0 = np.clip(x0, lbx, ubx)
+    with _LOCK:
+        solver, size = _solver(S, N, steps, c2, shared, warm)
+        assert size == lay.size
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        stats = solver.stats()
+    x = np.asarray(res["x"]).ravel()
+    T, _, _, _, U = lay.unpack(x)
+    D = _durations(T, S, N, shared)
+    traj = _trajectory(D, U, via, steps, c2, names or [f"joint{j + 1}" for j in range(N)])
+    c = _dilation(traj, V, A, J)
+    return Solution(dilate(traj, c), str(stats.get("return_status", "")), int(stats.get("iter_count", 0)), c, D, x)
+
+
+TORQUE_ROUNDS = 10
+
+
+def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0):
+    """The refinement step of :func:`planner.plan.plan`: OCQS's final plan ``ocqs`` (its
+    via instants over all original rows) in, (trajectory, RefineReport) out, the better
+    verified of the two plans.
+
+    ``via`` are the merged rows (``keep`` marks them among the original rows, ``index``
+    maps every original row to its merged one). A plan at ``lower_bound`` (a theorem in C1
+    and C2) is optimal and kept as it is. With ``dyn``, the torque is checked along
+    the refined plan like section III.7 does along OCQS's: the stretches holding a sample
+    over its limit get their limits lowered by the factor K* of eqs. (54)-(57) (velocity /
+    K*, acceleration / K*^2, jerk / K*^3) and the program is solved again from the last
+    answer, up to TORQUE_ROUNDS times; then one global time scaling by the worst K*.
+    """
+    from ..checks.verify import verify
+
+    t0 = time.perf_counter()
+    lim = problem.limits
+    rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
+    names = problem.joint_names
+    size = (via.shape[0] - 1) * steps * via.shape[1]
+    # Both bounds are theorems (docs/ALGORITHM.md, "Lower bound"): a plan within 1e-8 of its bound (the
+    # bound allows a few 1e-9 for the verifier's own tolerances) is optimal to that and kept.
+    at_bound = ocqs.total_time <= lower_bound * (1 + 1e-8)
+    if at_bound or size > MAX_STEPS:
+        rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
+                      f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "
+                      f"= {size} steps, over {MAX_STEPS}")
+        rep.compute_ms = (time.perf_counter() - t0) * 1e3
+        return ocqs, rep
+    start = Trajectory(ocqs.breaks, ocqs.coeffs, ocqs.kinds, np.asarray(ocqs.via_times)[:, keep], names)
+    args = (via, lim.velocity, lim.acceleration, lim.jerk, lim.lower, lim.upper)
+    kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
+    try:
+        sol = solve(*args, start=start, **kw)
+        for _ in range(2):  # bulged past a position bound between nodes: pull the bounds in
+            if not _leaves_bounds(sol.trajectory, lim):
+                break
+            kw["margin"] = 1.5
+            sol = solve(*args, x0=sol.x, **kw)
+        traj = sol.trajectory
+        rep.solver_status, rep.iterations, rep.dilation = sol.status, sol.iterations, sol.dilation
+        if dyn is not None:
+            traj = _torque_rounds(dyn, lim.torque, problem.torque_rate, sol, args, kw, rep)
+    except InvalidProblem:
+        raise
+    except Exception as exc:  # the solver's failure keeps OCQS's plan; the report says why
+        rep.reason = f"the solver failed: {exc}"
+        rep.compute_ms = (time.perf_counter() - t0) * 1e3
+        return ocqs, rep
+    traj.via_times = np.asarray(traj.via_times)[:, index]
+    rep.refined_time = traj.total_time
+    check = verify(traj, problem)
+    if not check.ok:
+        rep.reason = "the refined plan failed the verifier: " + "; ".join(check.violations[:3])
+    elif traj.total_time >= ocqs.total_time:
+        rep.reason = "the refined plan is not faster (the optimum lies off the refinement's grid)"
+    else:
+        rep.kept, rep.gain = "refined", ocqs.total_time - traj.total_time
+    rep.compute_ms = (time.perf_counter() - t0) * 1e3
+    return (traj if rep.kept == "refined" else ocqs), rep
+
+
+def _leaves_bounds(traj: Trajectory, lim) -> bool:
+    for j in range(traj.n_joints):
+        lo, hi = poly.range_of(np.asarray(traj.coeffs[j]), 0.0, np.diff(traj.breaks[j]), 0)
+        if lo.min() < lim.lower[j] or hi.max() > lim.upper[j]:
+            return True
+    return False
+
+
+def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineReport) -> Trajectory:
+    from ..dynamics.scaling import MARGIN
+    from ..dynamics.torque import required_scale
+
+    via = args[0]
+    S = via.shape[0] - 1
+    scale = np.ones(S)
+    traj = sol.trajectory
+    for it in range(TORQUE_ROUNDS + 1):
+        t, tau = dyn.profile(traj, rate)
+        rs = required_scale(tau, dyn.gravity(traj.evaluate(t, 0)), tau_lim, kw["names"])
+        if rs.overall <= 1.0:
+            return traj
+        if it == TORQUE_ROUNDS:  # the same path, slowed everywhere by the worst factor
+            return dilate(traj, rs.overall * (1 + MARGIN))
+        vt = np.asarray(traj.via_times)
+        need = np.ones(S)
+        for s_, j in zip(*np.nonzero(rs.factors > 1.0)):
+            k = int(np.clip(np.searchsorted(vt[j], t[s_], side="right") - 1, 0, S - 1))
+            need[k] = max(need[k], float(rs.factors[s_, j]))
+        scale *= np.where(need > 1.0, need * (1 + MARGIN), 1.0)
+        sol = solve(*args, x0=sol.x, stretch_scale=scale, **kw)
+        traj = sol.trajectory
+        rep.torque_rounds = it + 1
+    return traj

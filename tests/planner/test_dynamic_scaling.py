@@ -1,0 +1,80 @@
+"""Section III.7 in the planner: torque-limited plans on the PUMA 600 and a second arm."""
+
+import numpy as np
+import pytest
+
+from planner import InfeasibleProblem, Limits, Problem, plan
+from planner.robots import get_robot, puma_dh
+from planner.wire import PlanRequest, plan_request
+from tests.helpers.plans import PUMA_VIA_DEG
+
+PUMA = get_robot("puma600")
+VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
+REPORT_TORQUE = np.array(puma_dh.TABLE2_TORQUE_NM)  # N m, Table 2
+
+
+def puma(torque, payload=False, mode="constrained"):
+    lim = Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper,
+                 np.asarray(torque, float))
+    return plan(Problem(np.deg2rad(PUMA_VIA_DEG), lim, mode=mode, robot="puma600", dynamics=True,
+                        payload=payload))
+
+
+def test_report_limits_do_not_bind_torque_and_ratios_are_reported():
+    p = puma(REPORT_TORQUE)
+    assert p.verification.ok, p.verification.violations
+    r = p.verification.max_ratio["torque"]
+    # joint 2 carries the upper arm against gravity: about a third of its 186.4 N m limit
+    assert 0.25 < r[1] < 0.45 and max(r) == r[1]
+    assert p.dynamics.iterations == 0 and not p.dynamics.scaled_pairs and not p.dynamics.scaled_connections
+
+
+@pytest.mark.parametrize("payload", [False, True], ids=["unloaded", "payload"])
+def test_tight_joint1_torque_engages_local_scaling_that_beats_global_scaling(payload):
+    # Joint 1's axis is vertical: its torque is purely inertial, so slowing down helps. 4 N m
+    # is below what the unscaled plan needs (about 4.2 N m unloaded, 4.7 N m with payload).
+    tq = REPORT_TORQUE.copy()
+    tq[0] = 4.0
+    p = puma(tq, payload)
+    d = p.dynamics
+    assert p.verification.ok, p.verification.violations  # includes torque at 1 kHz
+    assert p.verification.max_ratio["torque"][0] <= 1.0
+    assert d.global_scale > 1.0 and (d.scaled_pairs or d.scaled_connections)
+    # only some segments were slowed, and the total grew by less than global scaling needs
+    assert len(d.scaled_pairs) < 8
+    assert d.unscaled_time < p.total_time < d.global_time
+
+
+def test_gravity_beyond_the_limit_is_infeasible_naming_joint_and_via_point():
+    # Joint 3 holds about 22 N m of gravity at via-point 2 (0-based 1): 18 N m cannot hold it
+    tq = REPORT_TORQUE.copy()
+    tq[2] = 18.0
+    with pytest.raises(InfeasibleProblem) as e:
+        puma(tq)
+    assert e.value.joint == 2 and e.value.via_point == 1 and "joint3" in str(e.value)
+
+
+def test_service_request_with_tight_torque_reports_scaled_segments():
+    body = {"robot": "puma600", "units": "deg", "via_points": PUMA_VIA_DEG,
+            "limits": {"velocity": VEL, "acceleration": ACC, "jerk": JERK,
+                       "torque": [4.0, 186.4, 89.4, 24.2, 20.1, 21.3]}, "sample_rate": 50}
+    resp = plan_request(PlanRequest.model_validate(body))
+    assert resp.report.checks.ok
+    assert resp.report.dynamics.scaled_connections or resp.report.dynamics.scaled_pairs
+    assert resp.report.checks.max_ratio.torque[0] <= 1.0
+    tau = np.array(resp.samples.torque)
+    assert tau.shape == (len(resp.samples.t), 6) and np.abs(tau[:, 0]).max() <= 4.0 * (1 + 1e-6)
+    assert resp.joint_trajectory.points[3].effort == pytest.approx(tau[3].tolist())
+
+
+def test_second_robot_plans_random_via_points_end_to_end():
+    ur5 = get_robot("ur5")
+    rng = np.random.default_rng(11)
+    lo, hi = np.maximum(ur5.lower, -2.5), np.minimum(ur5.upper, 2.5)
+    via = rng.uniform(lo, hi, size=(6, ur5.n_joints))
+    N = ur5.n_joints
+    lim = Limits(np.full(N, 1.5), np.full(N, 3.0), np.full(N, 10.0), ur5.lower, ur5.upper, ur5.effort.copy())
+    p = plan(Problem(via, lim, robot="ur5", dynamics=True, joint_names=list(ur5.joint_names)))
+    assert p.verification.ok, p.verification.violations
+    assert len(p.verification.max_ratio["torque"]) == N
+    assert p.total_time >= p.lower_bound

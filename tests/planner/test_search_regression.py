@@ -1,0 +1,84 @@
+"""The search's decisions do not change when the planner is made faster.
+
+The expected numbers below were produced by the planner by running these same problems,
+first as of commit d28d9bb (before the speed-up work), recorded again when the constrained
+search learned its tie-break (a candidate that keeps the synchronised time and shortens the
+joint's own stretches is taken: docs/ALGORITHM.md, "The search"); they are literals on
+purpose. A search that
+accepts a different pair changes the searched paths, the phases, a joint's minimised time
+or the total, so any of them failing means a decision changed. Totals are compared to a
+relative 1e-9 (a reordered floating-point sum may move the last digits, nothing more).
+Every plan also goes through the verifier.
+"""
+
+import numpy as np
+import pytest
+
+from planner.problem import Limits, Problem, SearchOptions
+from tests.helpers.plans import plan_verified, puma_problem
+
+RTOL = 1e-9
+
+# (seed, n, N, mode, tight position bounds): n from 2 to 40, N from 1 to 7, both modes.
+CASES = [
+    (1, 2, 1, "constrained", False), (2, 3, 2, "unconstrained", False), (3, 5, 7, "constrained", True),
+    (4, 8, 3, "unconstrained", True), (5, 12, 6, "constrained", False), (6, 17, 4, "unconstrained", False),
+    (7, 25, 5, "constrained", True), (8, 40, 6, "unconstrained", False), (9, 33, 1, "constrained", False),
+    (10, 2, 7, "unconstrained", True), (11, 20, 7, "constrained", False), (12, 6, 2, "constrained", True),
+]
+
+
+def random_problem(seed, n, N, mode, tight):
+    """Via-points uniform in +-2 rad, limits drawn per joint; tight bounds just outside the
+    via-points' range (so that stop pairs and clipped knots occur), else unbounded."""
+    rng = np.random.default_rng(seed)
+    via = rng.uniform(-2.0, 2.0, size=(n, N))
+    v, a, j = rng.uniform(0.5, 2.0, N), rng.uniform(0.3, 2.0, N), rng.uniform(0.3, 3.0, N)
+    if tight:
+        lo, hi = via.min(0) - rng.uniform(0.01, 0.3, N), via.max(0) + rng.uniform(0.01, 0.3, N)
+    else:
+        lo, hi = np.full(N, -np.inf), np.full(N, np.inf)
+    return Problem(via_points=via, limits=Limits(v, a, j, lo, hi), mode=mode, search=SearchOptions(enabled=True))
+
+
+# Recorded with the tie-break (see the module docstring):
+# total_time, searched_paths, search_phases, minimized_time (per joint, 12 digits), stop_pairs.
+PUMA_EXPECTED = {
+    ('constrained', True): (13.92094300951536, [133, 141, 61, 97, 121, 89], [9, 9, 8, 9, 8, 9], [9.26881730712, 8.61757876604, 10.8373652515, 12.378852429, 9.10622800976, 6.35039228084], [3, 4, 5, 5, 5, 5]),
+    ('constrained', False): (22.862878926890392, [1, 1, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0], [12.4410301532, 11.4797345517, 18.1619322489, 18.6392584914, 15.5524311919, 11.8871688277], [0, 0, 0, 0, 0, 0]),
+    ('unconstrained', True): (11.441501604962943, [145, 73, 89, 45, 37, 45], [6, 6, 6, 5, 4, 5], [8.25107666254, 7.63582714362, 10.8383692141, 11.441501605, 8.86865092486, 6.42735601622], [3, 4, 5, 6, 6, 5]),
+    ('unconstrained', False): (18.639258491359787, [1, 1, 1, 1, 1, 1], [0, 0, 0, 0, 0, 0], [12.4410301532, 11.4797345517, 18.1619322489, 18.6392584914, 15.5524311919, 11.8871688277], [0, 0, 0, 0, 0, 0]),
+}
+RANDOM_EXPECTED = [
+    (2.824159544051234, [17], [3], [2.82415954405], [2]),
+    (6.6102658227036715, [17, 17], [3, 3], [5.96021863785, 6.6102658227], [3, 3]),
+    (12.068804335028588, [61, 41, 77, 41, 57, 57, 41], [3, 5, 8, 6, 8, 4, 8], [7.81950258715, 9.99445814075, 6.37746519809, 6.79946007591, 5.19123404376, 7.29963928658, 9.1440691797], [4, 2, 4, 4, 4, 3, 4]),
+    (18.39293625180879, [57, 21, 45], [5, 4, 6], [12.4682192683, 14.586916695, 18.3929362518], [5, 8, 6]),
+    (40.553904234686804, [89, 81, 81, 137, 85, 117], [6, 6, 6, 6, 8, 6], [12.4349705987, 38.5024524176, 25.4579785318, 20.9397371883, 23.7639290403, 18.5584387669], [6, 7, 9, 10, 10, 8]),
+    (32.53137603542992, [141, 81, 85, 77], [8, 6, 5, 6], [22.412468143, 32.5313760354, 31.8349789845, 28.7775949515], [12, 13, 12, 14]),
+    (90.17457643916704, [197, 165, 185, 229, 149], [8, 8, 8, 8, 9], [53.6705412312, 61.2327440711, 53.851915797, 76.0869704026, 45.2215922648], [11, 12, 15, 11, 16]),
+    (128.8801019138448, [209, 149, 429, 221, 273, 89], [6, 5, 4, 7, 8, 5], [69.1811468153, 89.0697573269, 61.9663117557, 52.2692170322, 94.7903749803, 128.880101914], [26, 30, 28, 28, 23, 30]),
+    (71.2934991546442, [145], [8], [71.2934991546], [23]),
+    (3.0420726940330467, [17, 17, 17, 17, 17, 17, 17], [3, 3, 3, 3, 3, 3, 3], [1.02191240948, 2.06069223664, 1.08446688675, 3.04207269403, 1.82086443545, 3.00346369316, 0.879280709025], [2, 2, 2, 2, 2, 2, 2]),
+    (68.54383762868383, [233, 277, 341, 121, 121, 301, 221], [9, 10, 8, 8, 10, 10, 8], [44.9981298514, 29.4155893939, 48.9021917581, 53.3509848733, 39.931044726, 34.0122441458, 40.4413404727], [7, 12, 6, 11, 10, 13, 8]),
+    (16.81770067343197, [49, 53], [5, 5], [13.0888859955, 13.8613029655], [2, 5]),
+]
+
+
+def _check(p, expected):
+    total, paths, phases, minimized, stops = expected
+    assert p.total_time == pytest.approx(total, rel=RTOL, abs=0.0)
+    assert [r.searched_paths for r in p.per_joint] == paths
+    assert [r.search_phases for r in p.per_joint] == phases
+    assert [r.minimized_time for r in p.per_joint] == pytest.approx(minimized, rel=1e-10)
+    assert [r.stop_pairs for r in p.per_joint] == stops
+
+
+@pytest.mark.parametrize("mode, search", list(PUMA_EXPECTED))
+def test_puma_search_accepts_the_recorded_pairs(mode, search):
+    _check(plan_verified(puma_problem(mode, search)), PUMA_EXPECTED[(mode, search)])
+
+
+@pytest.mark.parametrize("case, expected", list(zip(CASES, RANDOM_EXPECTED)), ids=[f"seed{c[0]}" for c in CASES])
+def test_random_search_accepts_the_recorded_pairs(case, expected):
+    _check(plan_verified(random_problem(*case)), expected)

@@ -1,0 +1,191 @@
+"""The 3D viewer in a real browser (issue 5): Debian's Chromium, software WebGL, the real service.
+
+The service runs as ``ocqs serve`` with the viewer on (free loopback ports) and plans the
+report's PUMA case at start. Each check can fail: the render check counts the links' colours
+in the 3D view, the motion check compares two screenshots taken apart in time. Screenshots
+are kept in ``artifacts/``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import httpx
+import pytest
+
+from planner.wire import PUMA_EXAMPLE
+from tests.helpers.browser import (
+    ARTIFACTS,
+    ROOT,
+    VIEWPORT,
+    changed_fraction,
+    crop,
+    free_port,
+    link_colour_pixels,
+    running_service,
+    screenshot,
+    shows_the_arm,
+    wait_for_the_arm,
+    wait_for_viser,
+)
+
+MIN_MOTION = 0.002  # share of the crop's pixels that change in 1.5 s while the arm moves
+MIN_ARM_PIXELS = 150  # link-coloured pixels in any pose of the arm (thousands in most)
+
+
+@pytest.fixture(scope="module")
+def service():
+    with running_service(viewer=True, example=True) as (base, health):
+        yield base, health
+
+
+@pytest.fixture(scope="module")
+def viewer_page(service, browser):
+    base, health = service
+    page = browser.new_page(viewport=VIEWPORT)
+    page.goto(f"http://127.0.0.1:{health['viewer_port']}/")
+    wait_for_viser(page)
+    page.get_by_text("total time").first.wait_for(timeout=30_000)  # the example's summary
+    yield page
+    page.close()
+
+
+def test_health_shows_the_viewer_port_the_viewer_really_serves(service):
+    base, health = service
+    assert health["viewer_port"]
+    page = httpx.get(f"http://127.0.0.1:{health['viewer_port']}/", timeout=10, trust_env=False)
+    assert page.status_code == 200 and "<html" in page.text.lower()
+
+
+def test_viewer_renders_the_arm_in_its_link_colours(viewer_page):
+    _, colours = wait_for_the_arm(viewer_page, "viewer")
+    assert shows_the_arm(colours), colours
+
+
+def test_viewer_arm_moves_along_the_plan(viewer_page):
+    first, colours = wait_for_the_arm(viewer_page, "viewer-motion-1")
+    assert shows_the_arm(colours), colours
+    time.sleep(1.5)
+    second = crop(screenshot(viewer_page, "viewer-motion-2"))
+    moved = changed_fraction(first, second)
+    print(f"viewer: {moved:.4f} of the 3D view changed in 1.5 s")
+    assert moved >= MIN_MOTION
+    # Still the arm (in some poses little of it faces the camera), not a blank view.
+    assert sum(link_colour_pixels(second).values()) >= MIN_ARM_PIXELS, link_colour_pixels(second)
+
+
+def test_scrubbing_the_time_slider_pauses_the_arm_there_and_play_resumes(viewer_page):
+    total = 13.92  # the report's case, as the slider's end shows it
+    track = viewer_page.locator(".mantine-Slider-root").nth(1).bounding_box()  # speed, then time
+    at_a_quarter = (track["x"] + 0.25 * track["width"], track["y"] + track["height"] / 2)
+    viewer_page.mouse.click(*at_a_quarter)
+    viewer_page.get_by_text("Play", exact=True).first.wait_for(timeout=10_000)
+    # The first touch pauses; while playing, the client may send the time the server had just
+    # pushed instead of the one clicked (both sides write that slider). Paused, it is exact.
+    viewer_page.mouse.click(*at_a_quarter)
+    time.sleep(0.5)
+    first = crop(screenshot(viewer_page, "viewer-scrubbed-1"))
+    time.sleep(1.0)
+    second = crop(screenshot(viewer_page, "viewer-scrubbed-2"))
+    assert changed_fraction(first, second) < 0.0005  # paused: the view stands still
+    shown = float(viewer_page.locator("input:visible").nth(4).input_value())  # the time slider's field
+    assert shown == pytest.approx(0.25 * total, abs=1.0)
+    viewer_page.get_by_text("Play", exact=True).first.evaluate("e => e.closest('button').click()")
+    viewer_page.get_by_text("Pause", exact=True).first.wait_for(timeout=10_000)
+    time.sleep(1.5)
+    assert changed_fraction(second, crop(screenshot(viewer_page, "viewer-resumed"))) >= MIN_MOTION
+
+
+def test_viewer_shows_the_profiles_and_the_summary(viewer_page):
+    units = {"position": "deg", "velocity": "deg/s", "acceleration": "deg/s²", "jerk": "deg/s³", "torque": "N m"}
+    for name, unit in units.items():  # the uPlot panels' titles
+        assert viewer_page.get_by_text(f"{name} ({unit}) · joint1").count() >= 1, name
+    for text in ("total time", "lower bound", "gap", "checks"):
+        assert viewer_page.get_by_text(text, exact=True).first.is_visible(), text
+
+
+def test_a_plan_posted_through_the_api_appears_in_the_viewer(service, viewer_page):
+    base, _ = service
+    request = dict(PUMA_EXAMPLE, via_points=PUMA_EXAMPLE["via_points"][:4], sample_rate=20)
+    resp = httpx.post(base + "/plan", json=request, timeout=120, trust_env=False)
+    assert resp.status_code == 200
+    plan_id = resp.headers["X-Plan-Id"]
+    posted = time.monotonic()
+    # The info panel names the plan shown: the new one, within a second on the server's side
+    # (tests/test_viewer.py); the browser's own rendering adds its part here.
+    viewer_page.get_by_text(plan_id[:8]).first.wait_for(timeout=10_000)
+    assert time.monotonic() - posted < 10
+    assert viewer_page.get_by_text("4 via-points").first.is_visible()
+    screenshot(viewer_page, "viewer-posted-plan")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """``ocqs plan examples/puma600_report.json --html OUT.html`` (as python -m server)."""
+    ARTIFACTS.mkdir(exist_ok=True)
+    out = ARTIFACTS / "puma600_animation.html"
+    run = subprocess.run([sys.executable, "-m", "server", "plan", "examples/puma600_report.json", "--compact",
+                          "--html", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=180)
+    return run, out
+
+
+def test_html_export_is_written_and_stdout_stays_the_response_json(exported):
+    run, out = exported
+    assert run.returncode == 0, run.stderr
+    assert json.loads(run.stdout)["report"]["checks"]["ok"] is True  # viser's banner went to stderr
+    html = out.read_text()
+    assert "__VISER_EMBED_DATA__" in html and len(html) > 100_000
+
+
+def test_html_export_plays_from_a_file_url(exported, browser):
+    run, out = exported
+    assert run.returncode == 0, run.stderr
+    page = browser.new_page(viewport=VIEWPORT)
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
+    try:
+        page.goto(out.resolve().as_uri())
+        page.wait_for_selector("canvas", timeout=60_000)
+        assert page.get_by_text("WebGL unavailable").count() == 0, "the browser has no WebGL"
+        first, colours = wait_for_the_arm(page, "export-1")
+        assert shows_the_arm(colours), colours
+        time.sleep(1.5)
+        second = crop(screenshot(page, "export-2"))
+    finally:
+        page.close()
+    colours = link_colour_pixels(second)
+    assert sum(colours.values()) >= MIN_ARM_PIXELS, colours
+    moved = changed_fraction(first, second)
+    print(f"export: {moved:.4f} of the 3D view changed in 1.5 s")
+    assert moved >= MIN_MOTION
+    assert all(u.startswith(("file:", "data:", "blob:")) for u in requests), [u for u in requests if "http" in u]
+
+
+def test_ocqs_view_shows_a_saved_response(exported, browser, tmp_path):
+    run, _ = exported
+    saved = tmp_path / "plan.json"
+    saved.write_text(run.stdout)
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "server", "view", str(saved), "--port", str(port)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        for _ in range(100):  # "viewer on http://127.0.0.1:PORT/ ...", once it serves
+            line = proc.stderr.readline()
+            if not line or "viewer on http://" in line:
+                break
+        assert "viewer on http://127.0.0.1:" in line, line
+        page.goto(line.split()[2])
+        wait_for_viser(page)
+        page.get_by_text("total time").first.wait_for(timeout=30_000)
+        assert page.get_by_text("8 via-points").first.is_visible()
+        assert page.get_by_text("read back from report.checks.max_ratio").first.is_visible()
+        _, colours = wait_for_the_arm(page, "ocqs-view")
+        assert shows_the_arm(colours), colours
+    finally:
+        page.close()
+        proc.terminate()
+        proc.wait(15)
