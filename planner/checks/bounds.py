@@ -24,7 +24,7 @@ from .verify import position_tolerance
 # thousand times that of the closed forms, which a test checks against 50-digit arithmetic)
 # and the verifier's 1e-9: a trajectory within (1 + e) times the limits, slowed by 1 + e,
 # is within them, so it takes at least 1 / (1 + e) times the bound. Its via tolerance p
-# (planner.verify.position_tolerance): a verified plan passes values within p of the
+# (planner.checks.verify.position_tolerance): a verified plan passes values within p of the
 # via-points, whose monotone stretches between reversals are at least d - 2p long (more
 # reversals only add stretches, and splitting a stretch never shortens its time, the
 # rest-to-rest time being concave in d and 0 at 0), so every stretch enters at d - 2p.

@@ -532,7 +532,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
 
 
 def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim=None) -> ConnectionTable:
-    """The connection profiles (:func:`planner.connection.profile` for every connection,
+    """The connection profiles (:func:`planner.connections.c1.profile` for every connection,
     in a compiled kernel; the rare ones that need profile's root-finding fallback are
     computed by profile itself); limits (N,) or per connection (n-1, N)."""
     n, N = pairs.dA.shape

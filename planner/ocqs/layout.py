@@ -125,7 +125,7 @@ class ClampedSpline:
     def solve(self, theta: np.ndarray, overwrite: bool = False):
         """The knot positions with the free ones filled in and the knot accelerations M,
         both (m, K), for zero velocity and acceleration at both ends (the search's fits):
-        :meth:`fit` without the coefficients, which :func:`planner.pairs.pair_coeffs`
+        :meth:`fit` without the coefficients, which :func:`planner.ocqs.pairs.pair_coeffs`
         computes for the pairs it needs (same operations). With ``overwrite`` the free
         knots are filled in ``theta`` itself (a C-contiguous float array)."""
         th = theta if overwrite else np.array(theta, dtype=float, copy=True)

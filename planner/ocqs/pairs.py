@@ -77,14 +77,14 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
                 rows: np.ndarray | None = None, via: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
     """Contract and scale the pairs of a fitted layout spline (all, or those in ``rows``).
 
-    ``coeffs`` (m-1, K, 4) and ``h`` (m-1,) come from :class:`planner.layout.ClampedSpline`;
+    ``coeffs`` (m-1, K, 4) and ``h`` (m-1,) come from :class:`planner.ocqs.layout.ClampedSpline`;
     the limits and bounds broadcast against (K,). Returns the pairs (len(rows), K) and a
     validity mask: False where the kept part leaves the position bounds or is not finite.
     With ``via`` (n, K), the via-points of the columns, an invalid pair is replaced by its
     stop pair (the values of :func:`stop_pairs`) in the kernel.
 
     Per pair this is :func:`peak_time` on both cubics (the first pair
-    keeps its start, the last its end), :func:`planner.scaling.scale_factor` on the kept
+    keeps its start, the last its end), :func:`planner.ocqs.scaling.scale_factor` on the kept
     parts and the time scaling of eqs. (18)-(27), computed element by element by two
     compiled kernels with the same operations; the roots and powers of K stay in numpy.
     """
@@ -265,8 +265,8 @@ def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace,
 def pair_coeffs(th, M, h, rows):
     """The coefficients of the two cubics (sub-intervals 3k and 3k+1) of every pair k in
     ``rows``, (R, 2, K, 4), from the knot positions and accelerations of
-    :meth:`planner.layout.ClampedSpline.solve`, with the operations of
-    :meth:`~planner.layout.ClampedSpline.fit`."""
+    :meth:`planner.ocqs.layout.ClampedSpline.solve`, with the operations of
+    :meth:`~planner.ocqs.layout.ClampedSpline.fit`."""
     R, K = rows.shape[0], th.shape[1]
     out = np.empty((R, 2, K, 4))
     for r in range(R):

@@ -9,20 +9,16 @@ from hypothesis import strategies as st
 
 from planner import InvalidProblem, Limits, PlannerError, Problem, SearchOptions, plan, verify
 from planner.checks.bounds import vaj_lower_bound
-from planner.robots import PUMA600, puma_dh
-from tests.helpers.plans import PUMA_VIA_DEG
+from planner.robots import puma_dh
+from tests.helpers.plans import PUMA_VIA_DEG, plan_verified, puma_limits
 
 VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
 RUCKIG_STOP_AND_GO = 24.915  # s, Ruckig 0.19.4 stopping at every via-point (issue 7)
 
 
-def puma_limits():
-    return Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA600.lower, PUMA600.upper)
-
-
 @pytest.fixture(scope="module")
 def c2_plan():
-    return plan(Problem(np.deg2rad(PUMA_VIA_DEG), puma_limits(), continuity="C2"))
+    return plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), puma_limits(), continuity="C2"))
 
 
 def test_puma_c2_plan_is_verified_with_continuous_acceleration(c2_plan):

@@ -9,12 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from planner import Limits, Problem, SearchOptions, plan, poly, verify
+from planner import plan, poly, verify
 from planner.connections.c1 import is_feasible, min_time, next_feasible, profile
 from planner.ocqs.layout import ClampedSpline, knot_positions, knot_times, via_knot
 from planner.ocqs.pairs import peak_time
-from planner.robots import PUMA600, puma_dh
+from planner.robots import puma_dh
 from planner.wire import PlanRequest, plan_request
+from tests.helpers.plans import plan_verified, puma_problem
 
 ROOT = Path(__file__).resolve().parents[2]
 VIA_DEG = [list(row) for row in puma_dh.TABLE1_VIA_DEG]
@@ -23,20 +24,14 @@ TOPPRA_TIME = 14.378  # s, TOPP-RA 0.6.10 on a cubic-spline path through the sam
 VA_BOUND = 11.253  # s, joint 4's five rest-to-rest stretches under v and a limits
 
 
-def puma_problem(mode="constrained", search=True):
-    return Problem(np.deg2rad(VIA_DEG), Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK),
-                                               PUMA600.lower, PUMA600.upper), mode=mode,
-                   search=SearchOptions(enabled=search))
-
-
 @pytest.fixture(scope="module")
 def constrained_plan():
-    return plan(puma_problem())
+    return plan_verified(puma_problem())
 
 
 @pytest.fixture(scope="module")
 def unconstrained_plan():
-    return plan(puma_problem("unconstrained"))
+    return plan_verified(puma_problem("unconstrained"))
 
 
 def test_puma_constrained_plan_passes_the_verifier(constrained_plan):

@@ -28,7 +28,9 @@ ROOT = Path(__file__).resolve().parents[2]
 
 @pytest.fixture(scope="module")
 def puma_response() -> dict:
-    return plan_request(PlanRequest.model_validate(PUMA_EXAMPLE)).model_dump(mode="json")
+    resp = plan_request(PlanRequest.model_validate(PUMA_EXAMPLE))
+    assert resp.report.checks.ok, resp.report.checks.violations  # the verifier's gate
+    return resp.model_dump(mode="json")
 
 
 @pytest.fixture(scope="module")
@@ -69,9 +71,9 @@ def test_flange_path_starts_and_ends_at_the_first_and_last_via_points(puma_plan)
 
 
 def test_profiles_are_the_planners_exact_trajectory(puma_plan):
-    from planner.plan import plan
+    from tests.helpers.plans import plan_verified
 
-    result = plan(PlanRequest.model_validate(PUMA_EXAMPLE).to_problem())
+    result = plan_verified(PlanRequest.model_validate(PUMA_EXAMPLE).to_problem())
     for name, d in (("position", 0), ("velocity", 1), ("acceleration", 2)):
         np.testing.assert_allclose(puma_plan.profiles[name], np.rad2deg(result.trajectory.evaluate(puma_plan.t, d)),
                                    atol=1e-6, err_msg=name)
