@@ -31,9 +31,9 @@ def urdf_path(robot: str) -> Path:
         ref = resources.files("planner.robots").joinpath("data", "puma600.urdf")
         return Path(_FILES.enter_context(resources.as_file(ref)))
     if robot in _EXAMPLE_URDF:
-        from planner.robots.model import _example_robot_data_file
+        from planner.robots.model import example_robot_data_file
 
-        return _example_robot_data_file(_EXAMPLE_URDF[robot])
+        return example_robot_data_file(_EXAMPLE_URDF[robot])
     raise ValueError(f"the viewer has no URDF for robot {robot!r}")
 
 

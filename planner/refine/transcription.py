@@ -31,6 +31,8 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from .. import poly
+from ..checks.verify import verify
+from ..dynamics.scaling import MARGIN
 from ..errors import InvalidProblem
 from ..trajectory import Trajectory
 from .extra import MISSING
@@ -412,8 +414,6 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     K*, acceleration / K*^2, jerk / K*^3) and the program is solved again from the last
     answer, up to TORQUE_ROUNDS times; then one global time scaling by the worst K*.
     """
-    from ..checks.verify import verify
-
     t0 = time.perf_counter()
     lim = problem.limits
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
@@ -470,8 +470,7 @@ def _leaves_bounds(traj: Trajectory, lim) -> bool:
 
 
 def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineReport) -> Trajectory:
-    from ..dynamics.scaling import MARGIN
-    from ..dynamics.torque import required_scale
+    from ..dynamics.torque import required_scale  # Pinocchio: only with the dynamics
 
     via = args[0]
     S = via.shape[0] - 1

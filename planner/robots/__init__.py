@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..errors import InvalidProblem
 from . import puma_dh
 
 
@@ -61,8 +62,6 @@ def get_robot(name: str) -> RobotInfo:
     try:
         return _REGISTRY[name]
     except KeyError:
-        from ..errors import InvalidProblem
-
         raise InvalidProblem(
             f"unknown robot {name!r}; known robots: {', '.join(robot_names())}", field="robot"
         ) from None

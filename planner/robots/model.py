@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InvalidProblem
+
 GRAVITY = np.array([0.0, 0.0, -9.81])  # m/s^2, along -z of the base frame
 
 _PACKAGED_URDF = {False: "puma600.urdf", True: "puma600_loaded.urdf"}
@@ -51,8 +53,6 @@ def model_names() -> list[str]:
 
 
 def _unknown(name: str):
-    from ..errors import InvalidProblem
-
     return InvalidProblem(
         f"no dynamic model for robot {name!r}; known models: {', '.join(model_names())}",
         field="robot",
@@ -78,8 +78,6 @@ def load_model(name: str, payload: bool = False):
     if name not in _FLANGES:
         raise _unknown(name)
     if payload and name != "puma600":
-        from ..errors import InvalidProblem
-
         raise InvalidProblem(f"robot {name!r} has no payload variant", field="payload")
     return pin.Model(_cached_model(name, bool(payload)))
 
@@ -93,7 +91,7 @@ def _cached_model(name: str, payload: bool):
         model = pin.buildModelFromXML(xml)
     else:
         spec = _EXAMPLE_ROBOTS[name]
-        model = pin.buildModelFromUrdf(str(_example_robot_data_file(spec["urdf"])))
+        model = pin.buildModelFromUrdf(str(example_robot_data_file(spec["urdf"])))
         if spec["locked"]:
             locked = [model.getJointId(joint) for joint in spec["locked"]]
             reference = pin.neutral(model)
@@ -105,15 +103,13 @@ def _cached_model(name: str, payload: bool):
     return model
 
 
-def _example_robot_data_file(subpath: str) -> Path:
+def example_robot_data_file(subpath: str) -> Path:
     """Path of ``robots/<subpath>`` of the installed example-robot-data package.
 
     Tried in order: the package's Python module (older releases ship one, with
     ``getModelPath``), then the file list of its installed distribution (the wheels of 6.x
     install only data, under a ``cmeel.prefix`` directory of site-packages).
     """
-    from ..errors import InvalidProblem
-
     try:
         import example_robot_data  # type: ignore[import-not-found]
 
