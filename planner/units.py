@@ -34,43 +34,64 @@ def _pow2(x: float) -> float:
     return float(2.0 ** np.round(np.log2(x)))
 
 
+OFFSET_FROM = 2.0 ** 6  # a joint whose positions lie this many ranges of motion from zero is planned from an offset
+
+
 @dataclass(frozen=True)
 class Scales:
+    """p' = (p - offset_j) / s_j and t' = t / tau (module docstring, 2)."""
+
     position: np.ndarray  # (N,) s_j, powers of two
     time: float  # tau, a power of two
+    offset: np.ndarray | None = None  # (N,) o_j: the first via-point of a joint far from zero
 
     @property
     def identity(self) -> bool:
-        return self.time == 1.0 and bool(np.all(self.position == 1.0))
+        return (self.time == 1.0 and bool(np.all(self.position == 1.0))
+                and (self.offset is None or not np.any(self.offset)))
 
     @classmethod
     def of(cls, problem: Problem, time_estimate: float) -> Scales:
         if problem.dynamics:
             return cls(np.ones(problem.N), 1.0)
-        R = np.ptp(problem.via_points, axis=0)
+        via = problem.via_points
+        R = np.ptp(via, axis=0)
         s = np.array([_pow2(r) if r > 0 and not (RANGE_KEPT[0] <= r <= RANGE_KEPT[1]) else 1.0 for r in R])
         T = float(time_estimate)
         tau = _pow2(T) if np.isfinite(T) and T > 0 and not (TIME_KEPT[0] <= T <= TIME_KEPT[1]) else 1.0
-        return cls(s, tau)
+        # A joint far from zero (a continuous joint after many turns, an axis at 1e6 mm) is
+        # planned relative to its first via-point: the positions keep their resolution
+        # (p - o is exact when o and p are that close, Sterbenz) and the connections' closed
+        # forms do not difference large numbers.
+        far = np.abs(via).max(axis=0) > OFFSET_FROM * np.maximum(R, np.finfo(float).tiny)
+        return cls(s, tau, np.where(far, via[0], 0.0))
 
     def problem(self, p: Problem) -> Problem:
         """The problem in the scaled units."""
         s, tau = self.position, self.time
+        o = np.zeros(p.N) if self.offset is None else self.offset
         lim = p.limits
         limits = replace(lim, velocity=lim.velocity * tau / s, acceleration=lim.acceleration * tau ** 2 / s,
-                         jerk=lim.jerk * tau ** 3 / s, lower=lim.lower / s, upper=lim.upper / s)
+                         jerk=lim.jerk * tau ** 3 / s, lower=(lim.lower - o) / s, upper=(lim.upper - o) / s)
         theta = np.broadcast_to(np.asarray(p.search.theta_div, float), (p.N,)) / s
         search = SearchOptions(p.search.enabled, theta, p.search.tol / tau)
-        return replace(p, via_points=p.via_points / s, limits=limits, search=search,
+        via = (p.via_points - o) / s
+        via = np.clip(via, limits.lower, limits.upper)  # a via-point on a bound stays on it after the offset
+        return replace(p, via_points=via, limits=limits, search=search,
                        intervals=None if p.intervals is None else p.intervals / tau)
 
     def trajectory(self, traj: Trajectory) -> Trajectory:
         """A trajectory of the scaled problem in the original units."""
         s, tau = self.position, self.time
+        o = np.zeros(len(s)) if self.offset is None else self.offset
         k = tau ** -np.arange(4.0)
-        return Trajectory([np.asarray(b) * tau for b in traj.breaks],
-                          [np.asarray(c) * (s[j] * k) for j, c in enumerate(traj.coeffs)],
-                          [list(x) for x in traj.kinds], np.asarray(traj.via_times) * tau, list(traj.joint_names))
+        coeffs = []
+        for j, c in enumerate(traj.coeffs):
+            c = np.asarray(c) * (s[j] * k)
+            c[:, 0] += o[j]
+            coeffs.append(c)
+        return Trajectory([np.asarray(b) * tau for b in traj.breaks], coeffs, [list(x) for x in traj.kinds],
+                          np.asarray(traj.via_times) * tau, list(traj.joint_names))
 
 
 # ---- the last bits of the input -----------------------------------------------------------

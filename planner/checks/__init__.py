@@ -9,8 +9,9 @@
 Both read the pieces' exact extrema from :mod:`planner.poly`, the planner's own code for them.
 """
 
+from ..tolerances import position_tolerance
 from .bounds import rest_to_rest_time, stretch_time_c2, turning_values, va_lower_bound, vaj_lower_bound
-from .verify import Ratios, Verification, position_tolerance, verify
+from .verify import Ratios, Verification, verify
 
 __all__ = ["Ratios", "Verification", "position_tolerance", "rest_to_rest_time", "stretch_time_c2", "turning_values",
            "va_lower_bound", "vaj_lower_bound", "verify"]

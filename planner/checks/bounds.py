@@ -17,14 +17,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from .verify import position_tolerance
+from ..tolerances import position_tolerance
 
 # Both bounds hold for every plan the verifier passes, not only for exact ones. Its limit
 # tolerance: a bound's result is lowered by MARGIN (relative): 1e-12 against rounding (a
 # thousand times that of the closed forms, which a test checks against 50-digit arithmetic)
 # and the verifier's 1e-9: a trajectory within (1 + e) times the limits, slowed by 1 + e,
 # is within them, so it takes at least 1 / (1 + e) times the bound. Its via tolerance p
-# (planner.checks.verify.position_tolerance): a verified plan passes values within p of the
+# (planner.tolerances.position_tolerance): a verified plan passes values within p of the
 # via-points, whose monotone stretches between reversals are at least d - 2p long (more
 # reversals only add stretches, and splitting a stretch never shortens its time, the
 # rest-to-rest time being concave in d and 0 at 0), so every stretch enters at d - 2p.
@@ -37,16 +37,33 @@ def rest_to_rest_time(d, V, A):
     return np.where(d >= V * V / A, d / V + V / A, 2.0 * np.sqrt(d / A))
 
 
-def turning_values(x: np.ndarray) -> np.ndarray:
-    """The start, the reversal values and the end of a sequence (plateaus merged)."""
+def turning_values(x: np.ndarray, depth: float = 0.0) -> np.ndarray:
+    """The start, the reversal values and the end of a sequence (plateaus merged).
+
+    With ``depth`` > 0 a reversal counts only when the sequence turns back by more than
+    ``depth`` from its extreme (a zigzag filter): a plan that may pass each value within
+    depth / 2 of it can skip a shallower one, so the bounds must not count it. The last
+    extreme stands for the end when the sequence turns back by less than that after it."""
     x = np.asarray(x, float)
     keep = np.concatenate([[True], np.diff(x) != 0])
     x = x[keep]
     if len(x) <= 2:
         return x
-    d = np.sign(np.diff(x))
-    turn = np.flatnonzero(d[1:] != d[:-1]) + 1
-    return np.concatenate([[x[0]], x[turn], [x[-1]]])
+    if depth <= 0.0:
+        d = np.sign(np.diff(x))
+        turn = np.flatnonzero(d[1:] != d[:-1]) + 1
+        return np.concatenate([[x[0]], x[turn], [x[-1]]])
+    out, ext, sgn = [x[0]], x[0], 0.0
+    for v in x[1:]:
+        if sgn == 0.0:
+            sgn, ext = (1.0 if v > x[0] else -1.0), v
+        elif (v - ext) * sgn > 0.0:
+            ext = v
+        elif (ext - v) * sgn > depth:
+            out.append(ext)
+            sgn, ext = -sgn, v
+    out.append(ext if abs(x[-1] - ext) <= depth else x[-1])
+    return np.asarray(out)
 
 
 def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
@@ -56,7 +73,7 @@ def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
     slack = 2.0 * position_tolerance(via)
     out = np.zeros(via.shape[1])
     for j in range(via.shape[1]):
-        e = turning_values(via[:, j])
+        e = turning_values(via[:, j], slack[j])
         d = np.maximum(np.abs(np.diff(e)) - slack[j], 0.0)
         out[j] = float(rest_to_rest_time(d, vlim[j], alim[j]).sum())
     return out * (1.0 - MARGIN)
@@ -150,7 +167,7 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     N = via.shape[1]
     d, k, joint = [], [], []
     for j in range(N):
-        e = turning_values(via[:, j])
+        e = turning_values(via[:, j], slack[j])
         m = len(e) - 1
         if m < 1:
             continue

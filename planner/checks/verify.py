@@ -27,6 +27,7 @@ from pydantic.dataclasses import dataclass
 
 from .. import poly
 from ..problem import Problem
+from ..tolerances import POS_RTOL, POS_ULPS, position_tolerance
 from ..trajectory import Trajectory
 
 # Floats carry about 16 digits (eps = 2.2e-16). Each tolerance sits orders of magnitude
@@ -50,19 +51,8 @@ LIMIT_RTOL = 1e-9
 # verifier does not widen its tolerance for it.
 JUMP_RTOL = 1e-7
 
-# Positions (jumps at junctions, via-point misses, position bounds) are judged against the
-# joint's range of motion R = max - min of its via values: POS_RTOL x R, plus the float
-# resolution of the positions themselves, POS_ULPS ulps of the joint's largest |via value|
-# (and of the bound, for a bound check). So a joint at 1e6 rad moving 1e-3 rad is judged
-# by its rounding (16 ulps of 1e6 = 1.9e-9 rad = 1.9e-6 R) and not by an absolute figure,
-# a joint over 1e6 rad is not judged to 1e-9 rad, and a joint that holds still by the ulps
-# term only. Why 1e-9: a miss or a jump of 1e-9 of the range is below any encoder, and
-# what rounding leaves, |v| eps t across a junction placed to an ulp of t, stays below it
-# while |v| t / R < 4.5e6. Why 16 ulps: evaluating a cubic rounds its value by an ulp or
-# two, re-expressing a piece from another time origin (the builder's anchoring) by a few
-# more, on both sides of a junction.
-POS_RTOL = 1e-9
-POS_ULPS = 16
+# Positions (jumps, via-point misses, position bounds): planner.tolerances, shared with the
+# planner's own bounds checks and the lower bounds.
 
 # Times (the pieces' coverage of [0, T], the via instants' order, the first via-point at
 # t = 0 and, in constrained mode, the last at T) are compared to TIME_RTOL x T. Breaks and
@@ -113,13 +103,6 @@ class Verification:
                        max_velocity_jump=self.max_velocity_jump * f,
                        max_acceleration_jump=[x * f for x in self.max_acceleration_jump],
                        position_range=[(lo * f, hi * f) for lo, hi in self.position_range])
-
-
-def position_tolerance(via) -> np.ndarray:
-    """Per joint, how far a verified plan may miss a via-point: POS_RTOL of the joint's range
-    of motion plus POS_ULPS ulps of its largest |via value| (the lower bounds allow for it)."""
-    via = np.asarray(via, float)
-    return POS_RTOL * np.ptp(via, axis=0) + POS_ULPS * np.spacing(np.abs(via).max(axis=0))
 
 
 def _ulp(x) -> float:

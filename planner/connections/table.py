@@ -11,6 +11,7 @@ from numba import njit
 
 from ..errors import InfeasibleProblem
 from ..poly import position_range_scalar
+from ..tolerances import bounds_tolerance
 
 
 class NoConnection(InfeasibleProblem):
@@ -69,11 +70,12 @@ class ConnectionTable:
         return [self.connection(k, j) for j in range(self.count.shape[1])]
 
 
-def out_of_bounds(conns: ConnectionTable, lower, upper) -> list[tuple[int, int]]:
+def out_of_bounds(conns: ConnectionTable, lower, upper, tol=None) -> list[tuple[int, int]]:
     """(stretch, joint) of every connection that leaves the position bounds."""
     lower, upper = np.asarray(lower, float), np.asarray(upper, float)
     lo, hi = position_ranges_kernel(conns.durations, conns.coeffs, conns.count)
-    tol = 1e-12 * (1.0 + np.abs(upper - lower))
+    if tol is None:
+        tol = bounds_tolerance(None, lower, upper)
     bad = (lo < lower - tol) | (hi > upper + tol)
     return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
 

@@ -53,7 +53,7 @@ def compensate(order: Order, fitter: Fitter, pairs: PairSet, mode: str,
             pairs = pairs.select(_both_ends([(k, j)], pairs.dA.shape), fitter.stops)
             timing = None
             continue
-        bad = out_of_bounds(conns, fitter.lower, fitter.upper)
+        bad = out_of_bounds(conns, fitter.lower, fitter.upper, fitter.bounds_tol)
         if not bad:
             return pairs, timing, conns
         if all(pairs.stop[k, j] and pairs.stop[k + 1, j] for k, j in bad):

@@ -13,6 +13,7 @@ import numpy as np
 from numba import njit
 
 from ..poly import position_range_scalar
+from ..tolerances import bounds_tolerance
 
 
 @dataclass
@@ -97,7 +98,8 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
 
 
 def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vlim, alim, jlim, lower, upper,
-                    via: np.ndarray | None = None, need: np.ndarray | None = None) -> tuple[PairSet, np.ndarray]:
+                    via: np.ndarray | None = None, need: np.ndarray | None = None,
+                    ptol=None) -> tuple[PairSet, np.ndarray]:
     """:func:`build_pairs` on the cubics of the pairs in ``rows`` only: ``pc`` (R, 2, K, 4)
     holds the coefficients of sub-intervals 3k and 3k+1 of every pair k in ``rows`` (see
     :func:`pair_coeffs`). With ``need`` (R, K), only the entries where it is True are
@@ -113,7 +115,10 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
     Ks = np.where(Kf > 0.0, Kf, 1.0)
     powers = Ks[..., None] ** np.arange(4)
     stop_via = np.zeros((0, K)) if via is None else np.asarray(via, float)
-    out = _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], stop_via, via is not None, need)
+    if ptol is None:
+        ptol = bounds_tolerance(None, lim[3], lim[4])
+    ptol = np.array(np.broadcast_to(np.asarray(ptol, float), (K,)))
+    out = _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], ptol, stop_via, via is not None, need)
     return PairSet(*out[:12]), out[12]
 
 
@@ -202,7 +207,7 @@ def _contract(pc, h, rows, n, vlim, alim, jlim, need):
 
 
 @njit(cache=True)
-def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace, need):
+def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, ptol, via, replace, need):
     """The kept parts scaled by K (eqs. 18-27), their end states, position ranges,
     vanished intervals and validity; with ``replace``, invalid pairs become the stop pairs
     on ``via``."""
@@ -247,7 +252,7 @@ def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, via, replace,
             finite = np.isfinite(dA[i, j]) and np.isfinite(dB[i, j])
             for q in range(4):
                 finite = finite and np.isfinite(kA[i, j, q]) and np.isfinite(kB[i, j, q])
-            tol = 1e-12 * (1.0 + abs(upper[j] - lower[j]))
+            tol = ptol[j]
             valid[i, j] = finite and pmin[i, j] >= lower[j] - tol and pmax[i, j] <= upper[j] + tol
             if replace and not valid[i, j]:
                 p = via[k, j]

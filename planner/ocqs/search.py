@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..connections.c1 import constrained_total, min_time, min_time_scalar, next_feasible_scalar
+from ..tolerances import bounds_tolerance
 from .layout import ClampedSpline, knot_positions, knot_times
 from .pairs import PairSet, build_pair_rows, pair_coeffs, stop_pairs
 
@@ -57,6 +58,7 @@ class Fitter:
         self.base = knot_positions(self.via)
         self.vlim, self.alim, self.jlim = (np.asarray(x, float) for x in (vlim, alim, jlim))
         self.lower, self.upper = np.asarray(lower, float), np.asarray(upper, float)
+        self.bounds_tol = bounds_tolerance(self.via, self.lower, self.upper)  # within the verifier's
         n = self.n
         self.left = 3 * np.arange(n)  # left outer knot of pair k (k >= 1)
         self.right = 3 * np.arange(n) + 2  # right outer knot of pair k (k <= n-2)
@@ -79,7 +81,7 @@ class Fitter:
         rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
         pc = pair_coeffs(th, M, self.h, rows)
         pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
-                                   hi, self.via[:, cols], need)
+                                   hi, self.via[:, cols], need, self.bounds_tol[cols])
         return pairs
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
