@@ -1,4 +1,4 @@
-"""Stress: generated problems at the edges real programs reach (generators: tests/stress_gen.py).
+"""Stress: generated problems at the edges real programs reach (generators: tests/tests/helpers/stress.py).
 
 Long programs (C1 up to 1000 via-points, C2 up to 200), joints that move once and then hold
 still or never move, repeated rows, limits spread over 12 decades, stretches of hours, tiny
@@ -32,15 +32,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import stress_gen as sg
-from conftest import assert_verified
 from hypothesis import HealthCheck, given, note, settings
 from pydantic import ValidationError
 
-from planner.bounds import rest_to_rest_time, va_lower_bound
+from planner.checks.bounds import rest_to_rest_time, va_lower_bound
 from planner.errors import InternalError, InvalidProblem, PlannerError
 from planner.plan import plan
-from planner.schema import PlanRequest, PlanResponse, plan_request
+from planner.wire import PlanRequest, PlanResponse, plan_request
+from tests.helpers import stress as sg
+from tests.helpers.plans import assert_verified
 
 RTOL_BOUND = 1e-12
 RTOL_UNITS = 1e-9

@@ -31,15 +31,15 @@ import numpy as np
 from hypothesis import strategies as st
 
 from planner.problem import Limits, Problem, SearchOptions
-from planner.robots import PUMA600
+from planner.robots import PUMA600, puma_dh
 
 DEG = 180.0 / math.pi
 HUGE = 1e9  # stands for an infinite position bound in a request (the schema wants finite numbers)
 
 # Table 2 of the report (deg/s, deg/s^2, deg/s^3), in rad.
-PUMA_V = np.deg2rad([100, 95, 100, 150, 130, 110])
-PUMA_A = np.deg2rad([45, 40, 75, 70, 90, 80])
-PUMA_J = np.deg2rad([60, 60, 55, 70, 75, 70])
+PUMA_V = np.deg2rad(puma_dh.TABLE2_VELOCITY_DEG)
+PUMA_A = np.deg2rad(puma_dh.TABLE2_ACCELERATION_DEG)
+PUMA_J = np.deg2rad(puma_dh.TABLE2_JERK_DEG)
 
 
 @dataclass
