@@ -156,8 +156,11 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     if not enabled or n < 2:
         return kept, SearchStats(phases, paths, initial, initial.copy())
 
-    span = np.where(np.isfinite(fitter.upper - fitter.lower), fitter.upper - fitter.lower,
-                    4.0 * np.ptp(fitter.via, axis=0) + theta_div)
+    # The first phase may go as far as the joint's range (the report): the span of its bounds,
+    # but never further than four times its range of motion plus a step, so that bounds the
+    # motion never comes near plan like no bounds (+-1e9 had planned 28 % slower than none).
+    reach = 4.0 * np.ptp(fitter.via, axis=0) + theta_div
+    span = np.minimum(np.where(np.isfinite(fitter.upper - fitter.lower), fitter.upper - fitter.lower, np.inf), reach)
     o_same, o_apart = zeros.copy(), zeros.copy()
     base_same, base_apart = o_same.copy(), o_apart.copy()
     theta_div = np.broadcast_to(np.asarray(theta_div, float), (N,)).copy()  # one step per joint
