@@ -1,4 +1,4 @@
-"""Generators of stress problems for tests/test_stress.py: the edges real programs reach.
+"""Generators of stress problems for tests/planner/test_stress.py: the edges real programs reach.
 
 A :class:`Case` is one planning problem in radians and seconds (via-points, per-joint
 limits, position bounds, mode, continuity, refine, search) that can be written as the

@@ -1,4 +1,4 @@
-"""Stress: generated problems at the edges real programs reach (generators: tests/tests/helpers/stress.py).
+"""Stress: generated problems at the edges real programs reach (generators: tests/helpers/stress.py).
 
 Long programs (C1 up to 1000 via-points, C2 up to 200), joints that move once and then hold
 still or never move, repeated rows, limits spread over 12 decades, stretches of hours, tiny
