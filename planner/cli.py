@@ -34,8 +34,11 @@ def format_table(resp: PlanResponse) -> str:
     lines.append("")
     lines.append(f"total time   {resp.total_time:.3f} s ({resp.mode})")
     kind = "v+a+j" if resp.continuity == "C2" else "v+a"
-    lines.append(f"lower bound  {rep.lower_bound:.3f} s ({kind}, rest-to-rest over monotone stretches); "
-                 f"gap {rep.gap:.3f}")
+    per_joint = max(rep.lower_bound_per_joint)
+    sync = rep.lower_bound_synchronised
+    which = (f"synchronised; per joint {per_joint:.3f} s" if sync is not None and sync >= per_joint
+             else f"per joint, {kind}" + ("" if sync is None else f"; synchronised {sync:.3f} s"))
+    lines.append(f"lower bound  {rep.lower_bound:.3f} s ({which}); gap {rep.gap:.3f}")
     worst = {k: max(v) for k, v in dataclasses.asdict(rep.checks.max_ratio).items() if v}
     lines.append("checks       " + ("ok" if rep.checks.ok else "FAILED") + "; max |x|/limit: " +
                  ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))

@@ -21,7 +21,7 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from . import refine as refinement
-from .checks.bounds import va_lower_bound, vaj_lower_bound
+from .checks.bounds import synchronised_lower_bound, va_lower_bound, vaj_lower_bound
 from .checks.verify import Verification, verify
 from .connections import Order, c1, c2
 from .connections.table import ConnectionTable, Timing
@@ -68,6 +68,7 @@ class Plan:
     notes: list[str] = field(default_factory=list)
     dynamics: DynamicsReport | None = None  # section III.7, when the torque was checked
     refine: RefineReport | None = None  # the refinement, when asked for
+    lower_bound_synchronised: float | None = None  # constrained mode: the joints share their via instants
 
     @property
     def total_time(self) -> float:
@@ -216,17 +217,28 @@ def _judged(inner: Plan, scales: Scales, problem: Problem, t_start: float) -> Pl
         if refined is not None:
             refined = replace(refined, ocqs_time=refined.ocqs_time * tau, refined_time=refined.refined_time * tau,
                               gain=refined.gain * tau)
-    lb = lower_bounds(problem)
+    lb, sync, best = bounds_of(problem)
     check = verify(traj, problem)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(problem, traj, check, rows, float(lb.max()), lb, inner.intervals * tau, ms, inner.notes,
-                dynamics=inner.dynamics, refine=refined)
+    return Plan(problem, traj, check, rows, best, lb, inner.intervals * tau, ms, inner.notes,
+                dynamics=inner.dynamics, refine=refined, lower_bound_synchronised=sync)
 
 
 def lower_bounds(problem: Problem) -> np.ndarray:
     """Per-joint lower bounds on the total time (planner.checks.bounds): v+a in C1,
     jerk-aware in C2."""
     return CONTINUITY[problem.continuity].bound(problem)
+
+
+def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
+    """The per-joint bounds, the synchronised bound (constrained mode: every joint passes
+    via-point i at one instant; None in unconstrained mode) and the best of them."""
+    per_joint = lower_bounds(problem)
+    sync = None
+    if problem.mode == "constrained":
+        lim = problem.limits
+        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration)
+    return per_joint, sync, max(float(per_joint.max()), sync or 0.0)
 
 
 def _plan_within_resolution(problem: Problem, t_start: float) -> Plan:
@@ -323,16 +335,15 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
-    lb_joint = lower_bounds(user)  # the user's limits (the planner's are never above them)
+    lb_joint, lb_sync, lb = bounds_of(user)  # the user's limits (the planner's are never above them)
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
         traj, refined = refine_plan(problem, via, keep, index, traj,
-                                    problem_dynamics(problem) if problem.dynamics else None,
-                                    lower_bound=float(lb_joint.max()))
+                                    problem_dynamics(problem) if problem.dynamics else None, lower_bound=lb)
     check = None  # judged in the user's units and numbers (_judged)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(user, traj, check, rows, float(lb_joint.max()), lb_joint, intervals, ms, notes, dynamics=dyn_report,
+    return Plan(user, traj, check, rows, lb, lb_joint, intervals, ms, notes, dynamics=dyn_report,
                 refine=refined)
 
 

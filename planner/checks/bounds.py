@@ -16,6 +16,7 @@ in either mode.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from ..tolerances import position_tolerance
 
@@ -185,3 +186,167 @@ def vaj_lower_bound(via: np.ndarray, vlim, alim, jlim) -> np.ndarray:
     t = stretch_time_c2(np.concatenate(d), V, A, J, np.concatenate(k))
     out += np.bincount(joint, weights=t, minlength=N)
     return out * (1.0 - MARGIN)
+
+
+# ---- the synchronised bound (constrained mode) ------------------------------------------------
+
+
+def edge_time(d, V, A):
+    """Least time to travel d (>= 0) from any speed |v| <= V to rest under |a| <= A: brake
+    from sqrt(2 A d) if that is below V, else cruise at V first."""
+    d = np.maximum(np.asarray(d, float), 0.0)
+    return np.where(d <= V * V / (2.0 * A), np.sqrt(2.0 * d / A), d / V + V / (2.0 * A))
+
+
+def window_time(x, V, A, start_rest: bool, end_rest: bool, slack: float) -> float:
+    """A lower bound on the time one joint takes from its pass of x[0] to its pass of x[-1]
+    through the values x in order (C1 limits V, A; docs/ALGORITHM.md, "Synchronised bound"):
+    at the window's edges the speed is free up to V unless the plan starts or ends there (at
+    rest); between the reversals inside, each stretch is rest to rest. ``slack``: twice the
+    verifier's via tolerance (stretches shortened by it, reversals filtered at it)."""
+    e = turning_values(x, slack)
+    d = np.maximum(np.abs(np.diff(e)) - slack, 0.0)
+    m = len(d)
+    if m == 0:
+        return 0.0
+    if m == 1:
+        if start_rest and end_rest:
+            return float(rest_to_rest_time(d[0], V, A))
+        if start_rest or end_rest:
+            return float(edge_time(d[0], V, A))
+        return float(d[0] / V)
+    first = rest_to_rest_time(d[0], V, A) if start_rest else edge_time(d[0], V, A)
+    last = rest_to_rest_time(d[-1], V, A) if end_rest else edge_time(d[-1], V, A)
+    return float(first + last + rest_to_rest_time(d[1:-1], V, A).sum())
+
+
+def windows(n: int, turning_rows, span: int = 12) -> list[tuple[int, int]]:
+    """The windows (a, b) of via indices the synchronised bound uses: every window of at most
+    ``span`` segments (all of them when n is small), the windows between a joint's turning
+    via-points three reversals apart at most, and the whole program."""
+    out = set()
+    for a in range(n - 1):
+        for b in range(a + 1, min(n, a + span + 1)):
+            out.add((a, b))
+    for rows in turning_rows:
+        for i in range(len(rows)):
+            for k in range(i + 1, min(len(rows), i + 4)):
+                if rows[k] > rows[i]:
+                    out.add((int(rows[i]), int(rows[k])))
+    out.add((0, n - 1))
+    return sorted(out)
+
+
+def _turning_rows(x) -> np.ndarray:
+    """Indices of the start, the reversals (the last row of a plateau at one) and the end."""
+    x = np.asarray(x, float)
+    n = len(x)
+    idx = [0]
+    s_prev = 0.0
+    for i in range(1, n):
+        s = np.sign(x[i] - x[i - 1])
+        if s == 0.0:
+            continue
+        if s_prev != 0.0 and s != s_prev:
+            idx.append(i - 1)
+        s_prev = s
+    idx.append(n - 1)
+    return np.array(sorted(set(idx)))
+
+
+@njit(cache=True)
+def _rr(d, V, A):
+    return d / V + V / A if d >= V * V / A else 2.0 * np.sqrt(d / A)
+
+
+@njit(cache=True)
+def _edge(d, V, A):
+    return np.sqrt(2.0 * d / A) if d <= V * V / (2.0 * A) else d / V + V / (2.0 * A)
+
+
+@njit(cache=True)
+def _window_times(x, wa, wb, V, A, slack, n):
+    """:func:`window_time` of one joint's values x for every window (wa[i], wb[i])."""
+    out = np.zeros(len(wa))
+    e = np.empty(n + 1)
+    for w in range(len(wa)):
+        a, b = wa[w], wb[w]
+        # turning values of x[a..b], plateaus merged, reversals filtered at depth slack
+        m = 0
+        e[0] = x[a]
+        ext = x[a]
+        sgn = 0.0
+        for i in range(a + 1, b + 1):
+            v = x[i]
+            if v == x[i - 1]:
+                continue
+            if sgn == 0.0:
+                sgn = 1.0 if v > x[a] else -1.0
+                ext = v
+            elif (v - ext) * sgn > 0.0:
+                ext = v
+            elif (ext - v) * sgn > slack:
+                m += 1
+                e[m] = ext
+                sgn = -sgn
+                ext = v
+        if sgn == 0.0:
+            continue  # the joint does not move in this window
+        m += 1
+        e[m] = ext if abs(x[b] - ext) <= slack else x[b]
+        t = 0.0
+        for k in range(m):
+            d = max(abs(e[k + 1] - e[k]) - slack, 0.0)
+            rest0 = (a == 0) if k == 0 else True
+            rest1 = (b == n - 1) if k == m - 1 else True
+            if rest0 and rest1:
+                t += _rr(d, V, A)
+            elif rest0 or rest1:
+                t += _edge(d, V, A)
+            else:
+                t += d / V
+        out[w] = t
+    return out
+
+
+@njit(cache=True)
+def _longest_chain(n, wa, wb, wt):
+    """best[b] = the largest sum of window times over chains of disjoint windows ending by
+    via b (windows sorted by their end)."""
+    best = np.zeros(n)
+    w = 0
+    for b in range(1, n):
+        best[b] = best[b - 1]
+        while w < len(wb) and wb[w] == b:
+            best[b] = max(best[b], best[wa[w]] + wt[w])
+            w += 1
+    return best[n - 1]
+
+
+def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = None) -> float:
+    """A lower bound on the total time of every plan whose joints pass via-point i at one
+    shared instant (constrained mode), verified within the verifier's tolerances.
+
+    Windows (a, b) of consecutive segments take every joint at least its window time
+    (:func:`window_time`); windows that do not overlap follow each other in time, so the
+    total is at least the largest sum of window times over a chain of disjoint windows, of
+    any joints. That is the least sum of segment durations under all the window constraints
+    (a longest path in their DAG: the constraints are differences of the via instants), so
+    no solver is needed and nothing is left to certify (docs/ALGORITHM.md, "Synchronised
+    bound")."""
+    via = np.asarray(via, float)
+    n, N = via.shape
+    if n < 2:
+        return 0.0
+    slack = 2.0 * position_tolerance(via)
+    if span is None:  # every window of a short program; a few segments and reversals of a long one
+        span = n if n <= 24 else 8
+    wins = np.array(windows(n, [_turning_rows(via[:, j]) for j in range(N)], span), np.int64)
+    wt = np.zeros(len(wins))
+    for j in range(N):
+        w = _window_times(np.ascontiguousarray(via[:, j]), wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]),
+                          float(slack[j]), n)
+        wt = np.maximum(wt, w)  # of one window, the slowest joint binds
+    order = np.argsort(wins[:, 1], kind="stable")
+    best = _longest_chain(n, wins[order, 0], wins[order, 1], wt[order])
+    return float(best) * (1.0 - MARGIN) * (1.0 - 1e-12)

@@ -65,7 +65,7 @@ class _Solver:
         # Python enum does not even name): a long connection is solved in a faster time
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
         # and jerks by sigma^3 in that frame, and the profile maps back exactly.
-        est = max(_estimate(d, va, vb, V, A), T or 0.0)
+        est = max(_estimate(d, va, vb, aa, ab, V, A, J), T or 0.0)
         sigma = max(1.0, est / LONG)
         for _ in range(4):
             try:
@@ -128,9 +128,13 @@ class _Numerical(Exception):
 LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
 
 
-def _estimate(d, va, vb, V, A) -> float:
-    """A rough duration of a connection (coasting at V plus braking from the end speeds)."""
-    return d / V + (abs(va) + abs(vb)) / A + 2.0 * V / A
+def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
+    """The time scale of a connection: the longest of the times the velocity, acceleration
+    and jerk limits alone need for the distance, plus what the end states cost. (A cruise
+    term such as 2 V / A would be wrong by orders when V is never reached: a 3e-11 move under
+    V / A = 1e6 was put in a frame a million times too slow, and Ruckig failed there.)"""
+    return (max(d / V, 2.0 * np.sqrt(d / A), 2.0 * np.cbrt(d / (2.0 * J)))
+            + (abs(va) + abs(vb)) / A + (abs(aa) + abs(ab)) / J)
 
 
 _local = threading.local()  # one Ruckig instance per thread: its buffers are reused per call

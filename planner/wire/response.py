@@ -61,8 +61,12 @@ class Report(BaseModel):
     per_joint: list[JointReport]
     checks: Verification
     compute_ms: float
-    lower_bound: float = Field(description="rigorous lower bound on the total time (s): v+a in C1, jerk-aware in C2")
-    lower_bound_per_joint: list[float]
+    lower_bound: float = Field(description="rigorous lower bound on the total time (s): the best of the per-joint "
+                                           "bounds (v+a in C1, jerk-aware in C2) and, in constrained mode, the "
+                                           "synchronised bound")
+    lower_bound_per_joint: list[float] = Field(description="per joint, the time it needs on its own (s)")
+    lower_bound_synchronised: float | None = Field(None, description="constrained mode: a bound that knows the "
+                                                   "joints share their via instants (s); null in unconstrained mode")
     gap: float = Field(description="total_time / lower_bound")
     assumed_intervals: list[float]
     dynamics: DynamicsReport | None = None
@@ -129,6 +133,7 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
     checks = v.in_units(f)
     report = Report(per_joint=plan.per_joint, checks=checks, compute_ms=plan.compute_ms, lower_bound=plan.lower_bound,
                     lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
+                    lower_bound_synchronised=plan.lower_bound_synchronised,
                     assumed_intervals=_clean(plan.intervals), dynamics=plan.dynamics, refine=plan.refine)
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
                         joint_names=list(traj.joint_names), via_times=_clean(traj.via_times), pieces=pieces,

@@ -232,7 +232,8 @@ def test_the_report_case_in_c2():
     assert va.max() < b.max() < 16.032  # the v+a bound, the best known C2 plan (a general NLP)
     assert b.max() == pytest.approx(13.5983, abs=1e-4) and int(np.argmax(b)) == 3
     p = plan_verified(puma_problem(continuity="C2", search=False))
-    assert p.lower_bound == pytest.approx(b.max(), rel=1e-15) and p.total_time >= p.lower_bound
+    assert max(p.lower_bound_per_joint) == pytest.approx(b.max(), rel=1e-15)
+    assert p.lower_bound == max(b.max(), p.lower_bound_synchronised) and p.total_time >= p.lower_bound
 
 
 # --- against verified plans -----------------------------------------------------------------

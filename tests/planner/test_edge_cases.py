@@ -143,7 +143,9 @@ def test_lower_bound_of_puma_joint4_is_the_sum_of_its_five_rest_to_rest_stretche
 def test_lower_bound_of_puma_case_is_set_by_joint4(puma_plans):
     p = puma_plans("constrained", True)
     assert int(np.argmax(p.lower_bound_per_joint)) == 3
-    assert p.lower_bound == pytest.approx(11.253, abs=5e-4)
+    assert max(p.lower_bound_per_joint) == pytest.approx(11.253, abs=5e-4)
+    # constrained: the synchronised bound is better (the joints share their via instants)
+    assert p.lower_bound == p.lower_bound_synchronised == pytest.approx(12.592, abs=5e-4)
 
 
 def test_lower_bound_merges_plateaus_and_ignores_monotone_interior_via_points():

@@ -54,7 +54,8 @@ def test_puma_constrained_plan_beats_toppra(constrained_plan):
 
 
 def test_puma_lower_bound_is_joint4_rest_to_rest_sum(constrained_plan):
-    assert constrained_plan.lower_bound == pytest.approx(VA_BOUND, abs=1e-3)
+    assert max(constrained_plan.lower_bound_per_joint) == pytest.approx(VA_BOUND, abs=1e-3)
+    assert constrained_plan.lower_bound >= max(constrained_plan.lower_bound_per_joint)
     assert int(np.argmax(constrained_plan.lower_bound_per_joint)) == 3
     assert constrained_plan.total_time >= constrained_plan.lower_bound
 
