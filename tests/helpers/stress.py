@@ -408,7 +408,24 @@ FOUND = {
         "jerk": [0.5793645757393238, 1.4802156764528265, 0.7505660094780796],
         "mode": "constrained", "continuity": "C1",
     },
+    # Search off, one joint near 221714 rad: 2.60136361 s, the same via-points shifted by an
+    # exact -221714 (bit-identical moves) 2.60136366 s. Checked with the shift (shift=True).
+    "c1_time_depends_on_where_the_joint_sits": {
+        "via_points": [[221714.03357783923], [221714.03720328558], [221714.03846119804], [221714.0537192339],
+                       [221714.05467887185], [221714.06162986837], [221714.06392977852], [221714.1327648561],
+                       [221714.15862873555]],
+        "velocity": [2.997532771050403], "acceleration": [6.180177915466016], "jerk": [5.33655306232698],
+        "mode": "unconstrained", "continuity": "C1", "search": False, "shift": True,
+    },
 }
+
+
+def shifted(case: Case) -> Case:
+    """The case with every joint moved by an integer number of radians so that it starts
+    within 0.5 of zero: exact in floating point for via values that close together (the
+    moves stay bit-identical), so the same problem."""
+    s = np.round(case.via[0])
+    return case.with_(kind=case.kind + " shifted", via=case.via - s, lower=case.lower - s, upper=case.upper - s)
 
 
 def found_case(name: str) -> Case:

@@ -267,6 +267,11 @@ def test_found_problem(name):
     run_units(case, ("found", name))
     if case.unbounded:
         run_unbounded(case)
+    if sg.FOUND[name].get("shift"):
+        moved = sg.shifted(case)
+        assert np.array_equal(np.diff(moved.via, axis=0), np.diff(case.via, axis=0))  # the same moves
+        here, there = plan(case.problem()).total_time, plan(moved.problem()).total_time
+        assert abs(here - there) <= RTOL_UNITS * here, f"{here!r} s, shifted {there!r} s"
 
 
 @pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
