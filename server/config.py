@@ -1,13 +1,20 @@
 """Settings of the service, read from the environment (prefix ``OCQS_``).
 
 Every setting has a safe default: the service binds the loopback address and keeps every
-queue, buffer and store bounded. ``OCQS_CORS_ORIGINS`` takes a comma-separated list (or a
-JSON list).
+queue, buffer and store bounded. ``OCQS_CORS_ORIGINS`` takes a comma-separated list
+(or a JSON list).
+
+The plans are kept in ``OCQS_STORE_URL`` (default ``sqlite:///plans.sqlite3``, a file under
+``OCQS_DATA_DIR``, itself by default the user's data directory: ``$XDG_DATA_HOME/ocqs``, else
+``~/.local/share/ocqs``; ``%LOCALAPPDATA%\\ocqs`` on Windows).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import sys
+from pathlib import Path
 from typing import Annotated
 
 from pydantic import Field, field_validator
@@ -17,6 +24,23 @@ from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 def _default_workers() -> int:
     # Planning is CPU-bound Python + numpy; more threads than cores only adds GIL contention.
     return max(1, min(4, os.cpu_count() or 1))
+
+
+def default_data_dir() -> Path:
+    """The user's data directory for ocqs (XDG on POSIX, LOCALAPPDATA on Windows)."""
+    if sys.platform == "win32" and os.environ.get("LOCALAPPDATA"):
+        return Path(os.environ["LOCALAPPDATA"]) / "ocqs"
+    base = os.environ.get("XDG_DATA_HOME") or ""
+    return (Path(base) if Path(base).is_absolute() else Path.home() / ".local" / "share") / "ocqs"
+
+
+def _split_list(v):
+    if isinstance(v, str):
+        v = v.strip()
+        if v.startswith("["):
+            return json.loads(v)
+        return [o.strip() for o in v.split(",") if o.strip()]
+    return v
 
 
 class Settings(BaseSettings):
@@ -38,20 +62,26 @@ class Settings(BaseSettings):
                                   description="threads that compute plans")
     max_queued_plans: int = Field(512, ge=0, description="requests that may wait for a planning thread; more is 503")
     queue_timeout: float = Field(120.0, gt=0, description="seconds a request may wait for a planning thread; then 503")
-    stored_plans: int = Field(32, ge=0, description="recent plans kept in memory for GET /plans/{id}")
-    stored_plans_bytes: int = Field(256 << 20, ge=0, description="memory bound of the kept plans (bytes of JSON)")
+    stored_plans: int = Field(32, ge=0, description="recent plans kept for GET /plans/{id}")
+    stored_plans_bytes: int = Field(256 << 20, ge=0, description="bound of the kept plans (bytes of JSON)")
+    plan_max_age: float = Field(7 * 24 * 3600.0, gt=0, description="seconds a plan is kept at most")
+    store_url: str = Field("sqlite:///plans.sqlite3",
+                           description="where plans are kept: sqlite:///FILE (FILE under data_dir; "
+                                       "sqlite:////absolute/path) or memory:// (this process only)")
+    data_dir: Path = Field(default_factory=default_data_dir,
+                           description="folder of the SQLite store (default: the user's data directory)")
     max_samples: int = Field(100_000, gt=0,
                              description="largest number of samples (total_time * sample_rate) a response may carry")
     log_level: str = Field("info", description="uvicorn's log level")
 
     @field_validator("cors_origins", mode="before")
     @classmethod
-    def _split_origins(cls, v):
-        if isinstance(v, str):
-            v = v.strip()
-            if v.startswith("["):
-                import json
+    def _split(cls, v):
+        return _split_list(v)
 
-                return json.loads(v)
-            return [o.strip() for o in v.split(",") if o.strip()]
-        return v
+    @field_validator("store_url")
+    @classmethod
+    def _known_store(cls, v: str) -> str:
+        from .services.store import check_store_url
+
+        return check_store_url(v.strip())

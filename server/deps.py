@@ -8,7 +8,7 @@ from fastapi import Depends, Request
 
 from .config import Settings
 from .services.planning import PlanningPool
-from .services.store import PlanStore
+from .services.store import OwnedPlans, PlanStore
 
 
 def get_settings(request: Request) -> Settings:
@@ -19,7 +19,13 @@ def get_pool(request: Request) -> PlanningPool:
     return request.app.state.pool
 
 
-def get_store(request: Request) -> PlanStore:
+def get_store(request: Request) -> PlanStore | OwnedPlans:
+    """The plans the caller may see and add to."""
+    return request.app.state.store
+
+
+def get_all_plans(request: Request) -> PlanStore:
+    """The whole store, whoever made the plans: for counts (``/health``), never for contents."""
     return request.app.state.store
 
 
@@ -30,5 +36,6 @@ def get_viewer(request: Request):
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 PoolDep = Annotated[PlanningPool, Depends(get_pool)]
-StoreDep = Annotated[PlanStore, Depends(get_store)]
+StoreDep = Annotated[PlanStore | OwnedPlans, Depends(get_store)]
+AllPlansDep = Annotated[PlanStore, Depends(get_all_plans)]
 ViewerDep = Annotated[Any, Depends(get_viewer)]

@@ -5,11 +5,13 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import sys
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
+from pydantic import ValidationError
 
 from planner.robots import get_robot, robot_names
 from planner.wire import PUMA_EXAMPLE
@@ -19,7 +21,7 @@ from .config import Settings
 from .middleware import BodySizeLimit, ErrorGuard
 from .routers import health, page, plan, plans, robots
 from .services.planning import PlanningPool
-from .services.store import PlanStore
+from .services.store import open_store
 from .services.viewer import plan_the_example, start_viewer
 
 log = logging.getLogger("ocqs.server")
@@ -44,9 +46,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                 log.exception("cannot load robot %r", name)
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
                                       settings.max_queued_plans, settings.queue_timeout)
-        app.state.store = PlanStore(settings.stored_plans, settings.stored_plans_bytes)
-        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes", __version__,
-                 settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes)
+        app.state.store = await asyncio.to_thread(open_store, settings)
+        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s", __version__,
+                 settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
+                 _store_where(settings))
         app.state.viewer = start_viewer(settings) if settings.viewer else None
         example = None
         if app.state.viewer is not None and settings.viewer_example:
@@ -61,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             app.state.pool.shutdown()
             if app.state.viewer is not None:
                 await asyncio.to_thread(app.state.viewer.close)
+            app.state.store.close()
 
     app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
@@ -77,6 +81,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(ErrorGuard)
     app.openapi = lambda: _openapi_with_the_example(app)
     return app
+
+
+def _store_where(settings: Settings) -> str:
+    from .services.store import sqlite_path
+
+    url = settings.store_url
+    return str(sqlite_path(url, settings.data_dir)) if url.startswith("sqlite:") else url
 
 
 def _warm_up() -> None:
@@ -101,10 +112,19 @@ def _openapi_with_the_example(app: FastAPI) -> dict:
 
 
 def serve(host: str | None = None, port: int | None = None) -> int:
-    """Run the service with uvicorn (blocks); host and port override the settings."""
+    """Run the service with uvicorn (blocks); host and port override the settings.
+
+    Exit status 2 without serving when a setting is invalid.
+    """
     import uvicorn
 
-    settings = Settings()
+    try:
+        settings = Settings()
+    except ValidationError as exc:
+        for err in exc.errors():
+            name = "OCQS_" + "_".join(str(p) for p in err["loc"]).upper()
+            print(f"error: {name}: {err['msg']}", file=sys.stderr)
+        return 2
     updates = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
     settings = settings.model_copy(update=updates)
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)

@@ -27,6 +27,22 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(skip)
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _services_keep_plans_in_a_temporary_folder(tmp_path_factory):
+    """The service keeps its plans in the user's data directory by default: never the tests'.
+    XDG_DATA_HOME (one folder per module) reaches the services started as processes, which
+    drop every OCQS_* variable of the tests' environment."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("XDG_DATA_HOME", str(tmp_path_factory.mktemp("xdg-data")))
+        yield
+
+
+@pytest.fixture(autouse=True)
+def _apps_keep_plans_in_a_temporary_folder(tmp_path_factory, monkeypatch):
+    """One OCQS_DATA_DIR per test for the apps made in-process (``Settings()`` reads it)."""
+    monkeypatch.setenv("OCQS_DATA_DIR", str(tmp_path_factory.mktemp("ocqs-data")))
+
+
 @pytest.fixture(scope="session")
 def puma_plans():
     """The report's case planned once per (mode, search) and shared: planning with the

@@ -27,6 +27,7 @@ THETA_DIV_DEG = 10.0  # the report's first search step (section III.6), whatever
 
 MAX_VIA_POINTS = 5000
 MAX_SAMPLES = 100_000  # samples per response (total_time * sample_rate)
+MAX_DURATION = 1e6  # s: timing.min_duration
 
 
 class PositionLimits(BaseModel):
@@ -52,6 +53,45 @@ class SearchModel(BaseModel):
     tol: Positive = Field(0.01, description="stop once a phase improves the time by less than this (s)")
 
 
+Factor = Annotated[float, Strict(), Field(gt=0, le=1, allow_inf_nan=False)]
+
+
+class ScalingModel(BaseModel):
+    """MoveIt's scaling factors: the planner gets the request's limits times these."""
+
+    model_config = ConfigDict(extra="forbid")
+    velocity: Factor = Field(1.0, description="factor in (0, 1] on limits.velocity")
+    acceleration: Factor = Field(1.0, description="factor in (0, 1] on limits.acceleration")
+    jerk: Factor = Field(1.0, description="factor in (0, 1] on limits.jerk")
+
+
+class TimingModel(BaseModel):
+    """The plan slowed down uniformly (t -> c t, c >= 1: the same path and via-points)."""
+
+    model_config = ConfigDict(extra="forbid")
+    min_duration: Annotated[float, Strict(), Field(ge=0, le=MAX_DURATION, allow_inf_nan=False)] | None = Field(
+        None, description="the total time is at least this (s)")
+    duration_quantum: Annotated[float, Strict(), Field(ge=1e-9, le=3600, allow_inf_nan=False)] | None = Field(
+        None, description="the total time is a whole multiple of this (s), and so is every sample time (the "
+                          "sample period is the multiple of it nearest 1 / sample_rate)")
+
+
+class StampModel(BaseModel):
+    """``builtin_interfaces/msg/Time``."""
+
+    model_config = ConfigDict(extra="forbid")
+    sec: Annotated[int, Strict(), Field(ge=-(2 ** 31), lt=2 ** 31)] = 0
+    nanosec: Annotated[int, Strict(), Field(ge=0, lt=1_000_000_000)] = 0
+
+
+class HeaderModel(BaseModel):
+    """``std_msgs/msg/Header`` of ``joint_trajectory``."""
+
+    model_config = ConfigDict(extra="forbid")
+    frame_id: str = Field("", max_length=256)
+    stamp: StampModel = Field(default_factory=StampModel)
+
+
 class PlanRequest(BaseModel):
     """A planning request. Angles in ``units`` (deg or rad), times in s, torque in N m."""
 
@@ -72,6 +112,16 @@ class PlanRequest(BaseModel):
                                                      "(section III.7); default: on with a robot, off without")
     payload: Flag = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
     sample_rate: Annotated[float, Strict(), Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
+    scaling: ScalingModel = Field(default_factory=ScalingModel, description="MoveIt's velocity, acceleration "
+                                  "and jerk scaling factors, each in (0, 1]: the planner gets the limits times them; "
+                                  "report.checks.max_ratio is against the request's own limits")
+    timing: TimingModel = Field(default_factory=TimingModel, description="a minimum total time and a time quantum; "
+                                "the plan is slowed down uniformly to meet them and verified again")
+    trajectory_points: Literal["samples", "via_points"] = Field(
+        "samples", description="the points of joint_trajectory: the samples at sample_rate, or one per via-point "
+                               "with its exact state (constrained mode only)")
+    header: HeaderModel = Field(default_factory=HeaderModel, description="joint_trajectory's header (stamp 0 and "
+                                "frame_id empty by default)")
 
     @field_validator("robot")
     @classmethod
@@ -129,6 +179,9 @@ class PlanRequest(BaseModel):
 
     @model_validator(mode="after")
     def _inside_bounds(self):
+        if self.trajectory_points == "via_points" and self.mode != "constrained":
+            raise InvalidProblem("one point per via-point needs constrained mode (unconstrained, the joints pass "
+                                 "via-point i at different instants)", field="trajectory_points")
         if self.robot is None and self.dynamics:
             raise InvalidProblem("the dynamics need a robot model; with robot null the plan is kinematic",
                                  field="dynamics")
@@ -165,7 +218,8 @@ class PlanRequest(BaseModel):
         return np.asarray(self.limits.position.lower) * f, np.asarray(self.limits.position.upper) * f
 
     def to_problem(self) -> Problem:
-        """The problem in radians and SI units."""
+        """The problem in radians and SI units, its velocity, acceleration and jerk limits
+        multiplied by ``scaling``."""
         f = self.unit_factor
         lower, upper = self.position_bounds_rad()
         lim = self.limits
@@ -178,10 +232,11 @@ class PlanRequest(BaseModel):
             info = get_robot(self.robot)
             names = list(info.joint_names)
             torque = np.asarray(lim.torque, float) if lim.torque is not None else info.effort.copy()
+        sc = self.scaling
         return Problem(
             via_points=via,
-            limits=Limits(np.asarray(lim.velocity) * f, np.asarray(lim.acceleration) * f,
-                          np.asarray(lim.jerk) * f, lower, upper, torque),
+            limits=Limits(np.asarray(lim.velocity) * (f * sc.velocity), np.asarray(lim.acceleration) * (f * sc.acceleration),
+                          np.asarray(lim.jerk) * (f * sc.jerk), lower, upper, torque),
             intervals=None if self.intervals is None else np.asarray(self.intervals, float),
             mode=self.mode,
             continuity=self.continuity,

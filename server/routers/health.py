@@ -5,14 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from .. import __version__
-from ..deps import PoolDep, StoreDep, ViewerDep
+from ..deps import AllPlansDep, PoolDep, ViewerDep
 from ..schemas import Health
 
 router = APIRouter(tags=["health"])
 
 
 @router.get("/health", response_model=Health, summary="Is the service up")
-async def health(pool: PoolDep, store: StoreDep, viewer: ViewerDep) -> Health:
+async def health(pool: PoolDep, store: AllPlansDep, viewer: ViewerDep) -> Health:
     # The port the viewer really bound: viser takes the next free one when the asked one is busy.
     return Health(status="ok", version=__version__, viewer_port=viewer.port if viewer is not None else None,
                   plans_stored=len(store), plans_running=pool.running, plans_waiting=pool.waiting)
