@@ -1,8 +1,10 @@
 """The library's command line: ``python -m planner plan REQUEST.json``.
 
-Prints the response JSON of the API contract; ``--table`` prints the per-joint
-bookkeeping of the report's Table 3 instead, with the total time, the lower bound and the
-checks. Exit status 0: planned and verified; 1: planned but the verifier found a violation
+Prints the response JSON of the API contract (``--format json``, the default), the plan
+as CSV (``--format csv``: radians and SI, the columns of ``GET /plans/{id}/trajectory.csv``)
+or its ROS 2 ``trajectory_msgs/msg/JointTrajectory`` as JSON (``--format ros2``);
+``--table`` prints the per-joint bookkeeping of the report's Table 3 instead, with the
+total time, the lower bound and the checks. Exit status 0: planned and verified; 1: planned but the verifier found a violation
 (a bug); 2: a bad or infeasible request, with the field and the reason on stderr. It needs
 nothing but the planner: the application's ``ocqs`` command (``server.cli``: plan with
 ``--html``, serve, view) builds on it.
@@ -19,7 +21,9 @@ from collections.abc import Callable
 from pydantic import ValidationError
 
 from .errors import PlannerError
-from .wire import PlanRequest, PlanResponse, plan_request
+from .wire import PlanRequest, PlanResponse, plan_request, ros2_message, trajectory_csv
+
+FORMATS = ("json", "csv", "ros2")
 
 
 def format_table(resp: PlanResponse) -> str:
@@ -88,8 +92,18 @@ def cmd_plan(args, html: Callable[[PlanRequest, PlanResponse, str], None] | None
         return 2
     if getattr(args, "html", None) and html is not None:
         html(req, resp, args.html)
+    fmt = getattr(args, "format", "json")
     if args.table:
         print(format_table(resp))
+    elif fmt == "csv":
+        sys.stdout.write(trajectory_csv(resp.model_dump(mode="json")))
+    elif fmt == "ros2":
+        try:
+            msg = ros2_message(resp)
+        except PlannerError as exc:
+            print("error: " + error_text(exc), file=sys.stderr)
+            return 2
+        print(json.dumps(msg, indent=None if args.compact else 1))
     else:
         print(resp.model_dump_json(indent=None if args.compact else 1))
     return 0 if resp.report.checks.ok else 1
@@ -98,6 +112,10 @@ def cmd_plan(args, html: Callable[[PlanRequest, PlanResponse, str], None] | None
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("request", help="request JSON file (see the API contract)")
     p.add_argument("--table", action="store_true", help="print the Table 3 bookkeeping instead of JSON")
+    p.add_argument("--format", choices=FORMATS, default="json",
+                   help="json: the response (default); csv: t and per joint position, velocity, acceleration, jerk "
+                        "(and effort), radians and SI, at the plan's samples; ros2: joint_trajectory, the ROS 2 "
+                        "trajectory_msgs/msg/JointTrajectory, as JSON")
     p.add_argument("--compact", action="store_true", help="JSON on one line")
 
 
@@ -105,6 +123,6 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m planner", description="Minimum-time joint trajectories (OCQS), "
                                 "verified.")
     sub = p.add_subparsers(dest="command", required=True)
-    add_plan_arguments(sub.add_parser("plan", help="plan a request file and print the response JSON"))
+    add_plan_arguments(sub.add_parser("plan", help="plan a request file and print the response (JSON, CSV or ROS 2)"))
     args = p.parse_args(argv)
     return cmd_plan(args)

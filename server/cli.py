@@ -1,8 +1,8 @@
 """The application's command line: ``ocqs plan|serve|view``.
 
-``ocqs plan REQUEST.json`` is the library's ``python -m planner plan`` with ``--html OUT.html``
-(the animation as one offline HTML file); ``ocqs serve`` runs the HTTP service; ``ocqs view
-PLAN.json`` shows a saved plan in the 3D viewer. The viewer is imported inside its
+``ocqs plan REQUEST.json`` is the library's ``python -m planner plan`` (``--format
+json|csv|ros2``) with ``--html OUT.html`` (the animation as one offline HTML file); ``ocqs
+serve`` runs the HTTP service; ``ocqs view PLAN.json`` shows a saved plan in the 3D viewer. The viewer is imported inside its
 subcommands only.
 """
 
@@ -75,7 +75,7 @@ def cmd_view(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ocqs", description="Minimum-time joint trajectories (OCQS), verified.")
     sub = p.add_subparsers(dest="command", required=True)
-    pl = sub.add_parser("plan", help="plan a request file and print the response JSON")
+    pl = sub.add_parser("plan", help="plan a request file and print the response (JSON, CSV or ROS 2)")
     add_plan_arguments(pl)
     pl.add_argument("--html", metavar="OUT.html", default=None,
                     help="also write the plan's animation as one self-contained HTML file (plays offline)")

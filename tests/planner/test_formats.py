@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import csv
 import io
+import json
 import math
 
 import numpy as np
@@ -19,7 +20,9 @@ import pytest
 from pydantic import ValidationError
 
 from planner.checks.verify import verify
+from planner.cli import main as planner_main
 from planner.wire import PUMA_EXAMPLE, PlanRequest, csv_columns, plan_request, ros2_message, trajectory_csv, trajectory_of
+from server.cli import main as ocqs_main
 
 # three joints, no robot: a plan of milliseconds
 BASE = {
@@ -266,3 +269,38 @@ def test_bad_timing_names_its_field(timing, field):
     with pytest.raises(ValidationError) as exc:
         request(timing=timing)
     assert any(e["loc"][:2] == ("timing", field) for e in exc.value.errors()), exc.value.errors()
+
+
+# ---- command line --------------------------------------------------------------------
+
+
+@pytest.fixture
+def request_file(tmp_path):
+    path = tmp_path / "request.json"
+    path.write_text(json.dumps({**BASE, "header": {"frame_id": "base_link"}}), encoding="utf-8")
+    return str(path)
+
+
+@pytest.mark.parametrize("main", [planner_main, ocqs_main], ids=["python -m planner", "ocqs"])
+def test_command_line_formats(main, request_file, capsys):
+    assert main(["plan", request_file]) == 0
+    body = json.loads(capsys.readouterr().out)
+    assert body["joint_trajectory"]["header"]["frame_id"] == "base_link"
+    assert main(["plan", request_file, "--format", "ros2", "--compact"]) == 0
+    out = capsys.readouterr().out
+    assert out.count("\n") == 1 and json.loads(out) == body["joint_trajectory"]
+    assert main(["plan", request_file, "--format", "csv"]) == 0
+    reader = csv.DictReader(io.StringIO(capsys.readouterr().out))
+    rows = list(reader)
+    assert reader.fieldnames == csv_columns(body["joint_names"])
+    assert [float(r["t"]) for r in rows] == body["samples"]["t"]
+    assert [float(r["joint2_position"]) for r in rows] == [p[1] for p in body["samples"]["position"]]
+
+
+def test_command_line_ros2_without_points_is_status_2(tmp_path, capsys):
+    path = tmp_path / "request.json"
+    path.write_text(json.dumps({**BASE, "sample_rate": 0}), encoding="utf-8")
+    assert planner_main(["plan", str(path), "--format", "ros2"]) == 2
+    assert "sample_rate" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        planner_main(["plan", str(path), "--format", "yaml"])
