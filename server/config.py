@@ -1,8 +1,8 @@
 """Settings of the service, read from the environment (prefix ``OCQS_``).
 
 Every setting has a safe default: the service binds the loopback address and keeps every
-queue, buffer and store bounded. ``OCQS_CORS_ORIGINS`` takes a comma-separated list
-(or a JSON list).
+queue, buffer and store bounded. ``OCQS_CORS_ORIGINS`` and ``OCQS_API_KEYS`` take a
+comma-separated list (or a JSON list).
 
 The plans are kept in ``OCQS_STORE_URL`` (default ``sqlite:///plans.sqlite3``, a file under
 ``OCQS_DATA_DIR``, itself by default the user's data directory: ``$XDG_DATA_HOME/ocqs``, else
@@ -70,14 +70,24 @@ class Settings(BaseSettings):
                                        "sqlite:////absolute/path) or memory:// (this process only)")
     data_dir: Path = Field(default_factory=default_data_dir,
                            description="folder of the SQLite store (default: the user's data directory)")
+    api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list, repr=False,
+                                                     description="keys accepted as `Authorization: Bearer KEY`; "
+                                                                 "none: the service is open")
+    allow_open: bool = Field(False, description="let `ocqs serve` bind a non-loopback address (or the viewer "
+                                                "one) without API keys")
     max_samples: int = Field(100_000, gt=0,
                              description="largest number of samples (total_time * sample_rate) a response may carry")
     log_level: str = Field("info", description="uvicorn's log level")
 
-    @field_validator("cors_origins", mode="before")
+    @field_validator("cors_origins", "api_keys", mode="before")
     @classmethod
     def _split(cls, v):
         return _split_list(v)
+
+    @field_validator("api_keys")
+    @classmethod
+    def _no_blank_keys(cls, v: list[str]) -> list[str]:
+        return [k.strip() for k in v if k.strip()]
 
     @field_validator("store_url")
     @classmethod

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import Depends, Request
+from fastapi import Depends, HTTPException, Request
 
 from .config import Settings
+from .services.auth import OWNER_SCOPE_KEY
 from .services.planning import PlanningPool
 from .services.store import OwnedPlans, PlanStore
 
@@ -20,8 +21,16 @@ def get_pool(request: Request) -> PlanningPool:
 
 
 def get_store(request: Request) -> PlanStore | OwnedPlans:
-    """The plans the caller may see and add to."""
-    return request.app.state.store
+    """The plans the caller may see and add to: all of them when the service has no keys, the
+    caller's own (their key's) when it has."""
+    store: PlanStore = request.app.state.store
+    if not request.app.state.settings.api_keys:
+        return store
+    owner = request.scope.get(OWNER_SCOPE_KEY)
+    if owner is None:  # a public path asking for plans: never hand out everyone's
+        raise HTTPException(401, "this service needs an API key: send the header 'Authorization: Bearer KEY'",
+                            headers={"WWW-Authenticate": "Bearer"})
+    return store.view(owner)
 
 
 def get_all_plans(request: Request) -> PlanStore:

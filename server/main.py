@@ -18,8 +18,9 @@ from planner.wire import PUMA_EXAMPLE
 
 from . import __version__, errors
 from .config import Settings
-from .middleware import BodySizeLimit, ErrorGuard
+from .middleware import BodySizeLimit, ErrorGuard, RequireApiKey
 from .routers import health, page, plan, plans, robots
+from .services.auth import ApiKeys, exposure_problems
 from .services.planning import PlanningPool
 from .services.store import open_store
 from .services.viewer import plan_the_example, start_viewer
@@ -47,9 +48,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
                                       settings.max_queued_plans, settings.queue_timeout)
         app.state.store = await asyncio.to_thread(open_store, settings)
-        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s", __version__,
+        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
                  settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
-                 _store_where(settings))
+                 _store_where(settings), f"{len(settings.api_keys)} API keys" if settings.api_keys else "no API key")
         app.state.viewer = start_viewer(settings) if settings.viewer else None
         example = None
         if app.state.viewer is not None and settings.viewer_example:
@@ -73,8 +74,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (plan, plans, robots, health, page):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=page.STATIC), name="static")
-    # Added innermost first: ErrorGuard wraps everything, CORS headers go on 413s too.
+    # Added innermost first: ErrorGuard wraps everything, CORS headers go on 401s and 413s too,
+    # and no body is read before the key is checked.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
+    app.add_middleware(RequireApiKey, keys=ApiKeys(settings.api_keys))
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["*"], expose_headers=["X-Plan-Id"])
@@ -114,7 +117,8 @@ def _openapi_with_the_example(app: FastAPI) -> dict:
 def serve(host: str | None = None, port: int | None = None) -> int:
     """Run the service with uvicorn (blocks); host and port override the settings.
 
-    Exit status 2 without serving when a setting is invalid.
+    Exit status 2 without serving when a setting is invalid, or when serving would expose the
+    plans to other machines without API keys (see :func:`services.auth.exposure_problems`).
     """
     import uvicorn
 
@@ -127,5 +131,10 @@ def serve(host: str | None = None, port: int | None = None) -> int:
         return 2
     updates = {k: v for k, v in (("host", host), ("port", port)) if v is not None}
     settings = settings.model_copy(update=updates)
+    problems = exposure_problems(settings)
+    if problems:
+        for problem in problems:
+            print(f"error: not serving: {problem}.", file=sys.stderr)
+        return 2
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
     return 0

@@ -1,4 +1,4 @@
-"""Pure ASGI middleware: the request size limit and the last-resort error guard."""
+"""Pure ASGI middleware: the API keys, the request size limit and the last-resort error guard."""
 
 from __future__ import annotations
 
@@ -8,7 +8,40 @@ import uuid
 from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
+from .services.auth import OWNER_SCOPE_KEY, ApiKeys, bearer_token, is_public
+
 log = logging.getLogger("ocqs.server")
+
+
+class RequireApiKey:
+    """With keys set, every request but the public paths needs ``Authorization: Bearer KEY``:
+    401 without one, 403 for a wrong one; the caller's key id goes into the scope
+    (``OWNER_SCOPE_KEY``) for the store. Without keys it lets everything through.
+
+    Outside the size limit (an unknown caller's body is not read) and inside CORS (preflights
+    carry no key, and 401s get CORS headers).
+    """
+
+    def __init__(self, app: ASGIApp, keys: ApiKeys):
+        self.app = app
+        self.keys = keys
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or not self.keys.enabled or is_public(scope["path"]):
+            await self.app(scope, receive, send)
+            return
+        header = next((v for k, v in scope["headers"] if k == b"authorization"), None)
+        token = bearer_token(header.decode("utf-8", "surrogateescape") if header is not None else None)
+        if token is None:
+            await JSONResponse({"detail": "this service needs an API key: send the header 'Authorization: Bearer KEY'"},
+                               401, headers={"WWW-Authenticate": "Bearer"})(scope, receive, send)
+            return
+        owner = self.keys.owner(token)
+        if owner is None:
+            await JSONResponse({"detail": "this API key is not accepted by the service"}, 403,
+                               headers={"WWW-Authenticate": 'Bearer error="invalid_token"'})(scope, receive, send)
+            return
+        await self.app({**scope, OWNER_SCOPE_KEY: owner}, receive, send)
 
 
 class BodySizeLimit:
