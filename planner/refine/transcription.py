@@ -80,18 +80,47 @@ def _casadi():
 WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.mu_oracle": "probing"}
 
 
+@lru_cache(maxsize=8)
+def _torque_model(robot: str, payload: bool):
+    """The robot's RNEA as a casadi Function (planner.dynamics.symbolic), once per model."""
+    from ..dynamics.symbolic import rnea_function  # casadi: the optional extra
+    from ..robots import load_model
+
+    return rnea_function(load_model(robot, payload))
+
+
+def _torque_points(ca, P, V, A, U, h, c2: bool):
+    """The states (K', N) at which the torque is constrained: every node, in C1 with the
+    controls of both steps it joins (the acceleration jumps there), and the middle of every
+    step (the pieces are exact polynomials in the step's own time)."""
+    p0, v0 = P[:-1, :], V[:-1, :]
+    s = h / 2
+    if c2:
+        a0 = A[:-1, :]
+        mid = (p0 + s * (v0 + s * (a0 / 2 + s * U / 6)), v0 + s * (a0 + s * U / 2), a0 + s * U)
+        return [(P, V, A), mid]
+    mid = (p0 + s * (v0 + s * U / 2), v0 + s * U, U)
+    return [(P[:-1, :], V[:-1, :], U), (P[1:, :], V[1:, :], U), mid]
+
+
 @lru_cache(maxsize=32)
-def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False):
+def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False, torque: tuple | None = None):
     """The transcription for S stretches, N joints, M steps per stretch, built once per
-    shape: the limits and via-points enter through the variable bounds only."""
+    shape: the limits and via-points enter through the variable bounds only. With
+    ``torque`` = (robot, payload) (constrained mode), |tau| at the points of
+    :func:`_torque_points` is constrained too (the rows after the dynamics' equalities, their
+    bounds the torque limits)."""
     ca = _casadi()
+    # With the torque the program is built on MX: the RNEA stays one mapped Function node (its
+    # derivatives generated once) instead of being expanded at every point (17 s to build on SX).
+    sym = ca.MX.sym if torque is not None else ca.SX.sym
     nT = S if shared else S * N
     K = S * M
-    T = ca.SX.sym("T", nT)
-    P = ca.SX.sym("p", K + 1, N)
-    V = ca.SX.sym("v", K + 1, N)
-    A = ca.SX.sym("a", K + 1, N) if c2 else None
-    U = ca.SX.sym("u", K, N)
+    T = sym("T", nT)
+    P = sym("p", K + 1, N)
+    V = sym("v", K + 1, N)
+    A = sym("a", K + 1, N) if c2 else None
+    U = sym("u", K, N)
     if shared:
         h = ca.repmat(ca.kron(T / M, ca.DM.ones(M, 1)), 1, N)
     else:
@@ -104,12 +133,18 @@ def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False):
              A[1:, :] - (a0 + h * U)]
     else:
         g = [P[1:, :] - (p0 + h * (v0 + h * U / 2)), V[1:, :] - (v0 + h * U)]
+    rows = [ca.vec(e) for e in g]
+    if torque is not None:
+        rnea = _torque_model(*torque)
+        for q, v, a in _torque_points(ca, P, V, A, U, h, c2):
+            rows.append(ca.vec(rnea.map(q.shape[0])(q.T, v.T, a.T)))  # (N, points), column-major
     blocks = [T, ca.vec(P), ca.vec(V)] + ([ca.vec(A)] if c2 else []) + [ca.vec(U)]
     x = ca.vertcat(*blocks)
-    nlp = {"x": x, "f": ca.sum1(T), "g": ca.vertcat(*[ca.vec(e) for e in g])}
+    nlp = {"x": x, "f": ca.sum1(T), "g": ca.vertcat(*rows)}
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITER,
             "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11, "ipopt.bound_relax_factor": 0.0,
-            "ipopt.mu_strategy": "adaptive", "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {})}
+            "ipopt.mu_strategy": "adaptive", "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {}),
+            **(TORQUE_OPTS if torque is not None else {})}
     return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0]
 
 
@@ -351,7 +386,8 @@ class Solution:
 
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
-          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0) -> Solution:
+          T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0,
+          torque: tuple | None = None, torque_limit=None) -> Solution:
     """One transcription solve and its exact, dilated plan.
 
     via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
@@ -360,6 +396,8 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     (velocity / K, acceleration / K^2, jerk / K^3), the dynamic scaling's lever.
     ``margin`` scales the step durations of the start (of ``x0`` when given) for which the
     position bounds are pulled in between nodes (0: the bounds hold at the nodes only).
+    ``torque`` = (robot, payload) with ``torque_limit`` (N,): the torque constrained inside
+    the program (constrained mode only), at the nodes and mid-steps.
     """
     via = np.asarray(via, float)
     n, N = via.shape
@@ -385,10 +423,18 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     h_est = margin * np.repeat(D_est / steps, steps, axis=0)
     lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est)
     x0 = np.clip(x0, lbx, ubx)
+    torque = torque if shared else None
+    lbg = ubg = 0.0
+    if torque is not None:
+        K = S * steps
+        n_eq = (3 if c2 else 2) * K * N
+        n_pts = (K + 1) + K if c2 else 3 * K  # see _torque_points
+        lim = np.tile(np.asarray(torque_limit, float) * (1.0 - TORQUE_TIGHTEN), n_pts)
+        lbg, ubg = np.concatenate([np.zeros(n_eq), -lim]), np.concatenate([np.zeros(n_eq), lim])
     with _LOCK:
-        solver, size = _solver(S, N, steps, c2, shared, warm)
+        solver, size = _solver(S, N, steps, c2, shared, warm, torque)
         assert size == lay.size
-        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=0.0, ubg=0.0)
+        res = solver(x0=x0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
         stats = solver.stats()
     x = np.asarray(res["x"]).ravel()
     T, _, _, _, U = lay.unpack(x)
@@ -399,6 +445,12 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
 
 
 TORQUE_ROUNDS = 10
+# With the torque, IPOPT's limited-memory Hessian: the exact one of the RNEA at every point
+# made each iteration 0.2 s (24 iterations, 5.5 s at 2 N m on the report's case); L-BFGS takes
+# more iterations (35-63) at a fraction of the cost (1.6-4.4 s), to the same plans.
+TORQUE_OPTS = {"ipopt.hessian_approximation": "limited-memory"}
+PROGRAM_TORQUE_ROUNDS = 3  # re-solves with the program's torque limits lowered where samples between its points exceed
+TORQUE_TIGHTEN = 2e-3  # relative: the program's torque limits, so that the torque between its points holds too
 
 
 def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0):
@@ -431,6 +483,9 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     start = Trajectory(ocqs.breaks, ocqs.coeffs, ocqs.kinds, np.asarray(ocqs.via_times)[:, keep], names)
     args = (via, lim.velocity, lim.acceleration, lim.jerk, lim.lower, lim.upper)
     kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
+    if dyn is not None and problem.mode == "constrained" and problem.robot is not None:
+        # the torque inside the program: the arm can fold while a joint accelerates
+        kw.update(torque=(problem.robot, bool(problem.payload)), torque_limit=np.asarray(lim.torque, float))
     try:
         sol = solve(*args, start=start, **kw)
         for _ in range(2):  # bulged past a position bound between nodes: pull the bounds in
@@ -476,6 +531,19 @@ def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineRepor
     S = via.shape[0] - 1
     scale = np.ones(S)
     traj = sol.trajectory
+    if kw.get("torque") is not None:
+        # The torque is in the program at its points; where the 1 kHz check finds it over
+        # between them, that joint's limit in the program is lowered by the overshoot and
+        # the program solved again from its answer (the arm keeps its folding).
+        for _ in range(PROGRAM_TORQUE_ROUNDS):
+            t, tau = dyn.profile(traj, rate)
+            ratio = np.abs(tau).max(axis=0) / np.asarray(tau_lim, float)
+            if ratio.max() <= 1.0:
+                return traj
+            kw["torque_limit"] = np.where(ratio > 1.0, kw["torque_limit"] / ratio * (1 - MARGIN), kw["torque_limit"])
+            sol = solve(*args, x0=sol.x, **kw)
+            traj = sol.trajectory
+            rep.torque_rounds += 1
     for it in range(TORQUE_ROUNDS + 1):
         t, tau = dyn.profile(traj, rate)
         rs = required_scale(tau, dyn.gravity(traj.evaluate(t, 0)), tau_lim, kw["names"])
@@ -491,5 +559,5 @@ def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineRepor
         scale *= np.where(need > 1.0, need * (1 + MARGIN), 1.0)
         sol = solve(*args, x0=sol.x, stretch_scale=scale, **kw)
         traj = sol.trajectory
-        rep.torque_rounds = it + 1
+        rep.torque_rounds += 1
     return traj

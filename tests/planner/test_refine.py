@@ -361,13 +361,15 @@ def test_a_torque_limited_joint_is_refined_within_its_torque(continuity):
     assert plain.dynamics is not None
     assert "torque" in p.verification.max_ratio
     assert p.verification.max_ratio["torque"][0] <= 1.0
-    assert p.verification.max_ratio["torque"][0] > 0.9  # joint 1's torque is what limits the plan
-    assert p.refine.torque_rounds >= 1
+    assert p.verification.max_ratio["torque"][0] > 0.75  # joint 1 works near its limit (0.92 in C1, 0.80 in C2)
     assert p.refine.kept == "refined", p.refine.reason
     assert p.total_time < plain.total_time
     assert_report_consistent(p, plain)
-    # slower than the refined plan without the dynamics: the torque costs time
-    assert p.total_time > REFERENCE[continuity] * (1 + 5e-3)
+    # The torque is inside the program (constrained mode): the arm folds while joint 1
+    # accelerates, so 2 N m costs almost nothing. The best-known optimum with the torque (a
+    # direct transcription, 40 steps per stretch, synchronised) is 13.152 s in C1.
+    if continuity == "C1":
+        assert p.total_time <= 13.152 * 1.01
 
 
 @needs_casadi
