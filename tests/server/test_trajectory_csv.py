@@ -101,3 +101,13 @@ async def test_csv_of_an_unknown_plan_is_404(client):
     got = await client.get("/plans/no-such-plan/trajectory.csv")
     assert got.status_code == 404
     assert "no-such-plan" in got.json()["detail"]
+
+
+@pytest.mark.anyio
+@pytest.mark.parametrize("field, value", [("velocity", 0), ("acceleration", -0.5), ("jerk", 1.5)])
+async def test_scaling_outside_zero_one_is_422_naming_the_field(client, field, value):
+    req = copy.deepcopy(PUMA_EXAMPLE)
+    req["scaling"] = {field: value}
+    resp = await client.post("/plan", json=req)
+    assert resp.status_code == 422
+    assert [e["loc"] for e in resp.json()["detail"]] == [["body", "scaling", field]]
