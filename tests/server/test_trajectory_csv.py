@@ -111,3 +111,17 @@ async def test_scaling_outside_zero_one_is_422_naming_the_field(client, field, v
     resp = await client.post("/plan", json=req)
     assert resp.status_code == 422
     assert [e["loc"] for e in resp.json()["detail"]] == [["body", "scaling", field]]
+
+
+@pytest.mark.anyio
+async def test_csv_of_another_keys_plan_is_404(tmp_path):
+    a, b = {"Authorization": "Bearer key-a-0123456789"}, {"Authorization": "Bearer key-b-0123456789"}
+    req = {"robot": None, "via_points": [[0.0], [1.0]], "limits": {"velocity": [1.0], "acceleration": [1.0],
+                                                                    "jerk": [1.0]}}
+    async with app_with_client(data_dir=tmp_path, api_keys=["key-a-0123456789", "key-b-0123456789"]) as (_app, c):
+        resp = await c.post("/plan", json=req, headers=a)
+        assert resp.status_code == 200, resp.text
+        pid = resp.headers["X-Plan-Id"]
+        assert (await c.get(f"/plans/{pid}/trajectory.csv", headers=a)).status_code == 200
+        assert (await c.get(f"/plans/{pid}/trajectory.csv", headers=b)).status_code == 404
+        assert (await c.get(f"/plans/{pid}/trajectory.csv")).status_code == 401
