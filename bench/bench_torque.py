@@ -1,0 +1,165 @@
+"""Torque limits on the report's PUMA 600 case: OCQS, OCQS + refinement, TOPP-RA, in one run.
+
+Cases: the report's via-points (Table 1) and Table 2 limits with joint 1's torque limit
+lowered to 4, 2 and 1 N m (the other torque limits Table 2's), and the PUMA with its loaded
+link 6 (``payload=True``) under Table 2's torque limits.
+
+Rows per case:
+
+- OCQS: ``plan(Problem(VIA, limits(torque), robot="puma600", dynamics=True, payload=...))``
+  with ``refine=False``: total time, the planner's verifier (torque at 1 kHz), joint 1's
+  largest |tau| / limit, ``plan()`` time (minimum of the repeats);
+- OCQS + refine: the same with ``refine=True`` (constrained mode: the torque inside the
+  refinement's program), plus ``report.refine``'s kept plan, IPOPT iterations and torque
+  rounds;
+- TOPP-RA 0.6.x: ``SplineInterpolator`` (scipy's not-a-knot cubic) through the via-points
+  over s_i = i, ``JointVelocityConstraint`` + ``JointAccelerationConstraint`` +
+  ``JointTorqueConstraint`` (inverse dynamics ``pinocchio.rnea`` of
+  ``planner.robots.load_model("puma600", payload)``, dry friction zero), 1000 uniform grid
+  points, ``compute_trajectory(0, 0)``; solver ``seidel`` if it accepts the torque
+  constraint, otherwise toppra's default. Its duration, time (path, constraints, algorithm
+  and ``compute_trajectory``), and its output trajectory sampled at 1 kHz: largest
+  |tau| / limit over all joints (``pinocchio.rnea`` on the sampled q, qd, qdd) and largest
+  |qdd| / limit (TOPP-RA's constraints hold at its grid points only).
+
+Reference: the best-known optimum under the same limits, from a direct transcription with
+the torque constraints, 40 steps per stretch, verified: 13.156 s (4 N m), 13.152 s (2 N m),
+13.463 s (1 N m). Ratios printed: refined / best known (target: within 1 %, i.e. at most
+13.29 s at 2 N m and 13.60 s at 1 N m) and OCQS / TOPP-RA durations (target: at most 1).
+
+    .venv/bin/python bench/bench_torque.py [--repeats 3]
+"""
+
+import argparse
+import time
+
+import numpy as np
+import pinocchio as pin
+import toppra as ta
+import toppra.algorithm as algo
+import toppra.constraint as constraint
+from puma import TORQUE, VIA, A, V, limits
+
+from planner import Problem, plan
+from planner.robots import load_model
+
+RATE = 1000.0  # Hz, the torque check's rate (the verifier's default)
+GRID = 1000  # TOPP-RA grid points
+# Best-known optimum: direct transcription with torque constraints, 40 steps per stretch, verified.
+BEST_KNOWN = {4.0: 13.156, 2.0: 13.152, 1.0: 13.463}
+TARGET = {2.0: 13.29, 1.0: 13.60}  # within 1 % of the best known
+
+
+def cases():
+    """(label, torque limits, payload, joint-1 limit or None)."""
+    out = []
+    for t1 in (4.0, 2.0, 1.0):
+        tau = TORQUE.copy()
+        tau[0] = t1
+        out.append((f"joint 1 at {t1:g} N m", tau, False, t1))
+    out.append(("payload (loaded link 6), Table 2", TORQUE.copy(), True, None))
+    return out
+
+
+def best_of(fn, repeats):
+    out, ts = None, []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t0)
+    return out, min(ts) * 1e3
+
+
+def toppra_run(tau_lim, payload, solver):
+    model = load_model("puma600", payload)
+    data = model.createData()
+
+    def inv_dyn(q, v, a):
+        return pin.rnea(model, data, np.asarray(q, float), np.asarray(v, float), np.asarray(a, float))
+
+    path = ta.SplineInterpolator(np.arange(len(VIA), dtype=float), VIA)  # bc_type "not-a-knot"
+    cons = [constraint.JointVelocityConstraint(V), constraint.JointAccelerationConstraint(A),
+            constraint.JointTorqueConstraint(inv_dyn, np.column_stack([-tau_lim, tau_lim]),
+                                             np.zeros(len(tau_lim)))]
+    grid = np.linspace(0.0, path.duration, GRID)
+    kw = {} if solver is None else {"solver_wrapper": solver}
+    return algo.TOPPRA(cons, path, gridpoints=grid, **kw).compute_trajectory(0, 0)
+
+
+def toppra_solver(tau_lim):
+    """'seidel' if it takes the torque constraint (and gives a trajectory), else the default."""
+    try:
+        traj = toppra_run(tau_lim, False, "seidel")
+        if traj is not None:
+            return "seidel"
+    except Exception as exc:  # any refusal means: use the default
+        print(f"(TOPP-RA seidel refused the torque constraint: {type(exc).__name__}: {exc})")
+    return None
+
+
+def toppra_overshoot(traj, tau_lim, payload):
+    """Largest |tau| / limit over all joints and largest |qdd| / limit, sampled at RATE."""
+    model = load_model("puma600", payload)
+    data = model.createData()
+    t = np.append(np.arange(0.0, traj.duration, 1.0 / RATE), traj.duration)
+    q, qd, qdd = traj(t), traj(t, 1), traj(t, 2)
+    tau = np.array([pin.rnea(model, data, q[i], qd[i], qdd[i]) for i in range(len(t))])
+    return float(np.max(np.abs(tau) / tau_lim)), float(np.max(np.abs(qdd) / A))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3, help="runs per plan, the minimum time is shown (default 3)")
+    args = ap.parse_args()
+
+    solver = toppra_solver(TORQUE)
+    sname = solver or "default"
+    print(f"PUMA 600, report case (n = 8, N = 6), Table 2 limits; plan times: minimum of {args.repeats} runs; "
+          f"torque at {RATE:g} Hz; TOPP-RA {GRID} grid points, solver {sname}")
+    head = (f"{'':34s} {'T [s]':>8s} {'ok':>5s} {'tau1/lim':>9s} {'tau/lim':>8s} {'a/alim':>7s} {'ms':>8s}"
+            f"  {'refine (kept, iter, torque rounds)'}")
+    print(head)
+    summary = []
+    for label, tau, payload, t1 in cases():
+        def problem(r, tau=tau, payload=payload):
+            return Problem(VIA, limits(tau), robot="puma600", dynamics=True, payload=payload, refine=r)
+
+        plan(problem(True))  # build and cache the refinement's program for this case
+        base, ms0 = best_of(lambda: plan(problem(False)), args.repeats)
+        ref, ms1 = best_of(lambda: plan(problem(True)), args.repeats)
+        tp, ms2 = best_of(lambda tau=tau, payload=payload: toppra_run(tau, payload, solver), args.repeats)
+
+        def row(name, p, ms, extra=""):
+            tr = p.verification.max_ratio.torque
+            print(f"{name:34s} {p.total_time:8.3f} {str(p.verification.ok):>5s} {tr[0]:9.4f} {max(tr):8.4f}"
+                  f" {max(p.verification.max_ratio.acceleration):7.4f} {ms:8.1f}  {extra}")
+            for msg in p.verification.violations[:5]:
+                print(f"    violation: {msg}")
+
+        best = BEST_KNOWN.get(t1)
+        print(f"-- {label}" + (f": best known {best:.3f} s" if best else ""))
+        row("OCQS", base, ms0)
+        r = ref.refine
+        row("OCQS + refine", ref, ms1, f"{r.kept}, {r.iterations}, {r.torque_rounds}"
+            + (f" ({r.reason})" if r.reason else ""))
+        if tp is None:
+            print(f"{'TOPP-RA (' + sname + ')':34s} {'failed':>8s}  (no trajectory: infeasible on its grid)")
+            t_tp = None
+        else:
+            tau_r, acc_r = toppra_overshoot(tp, tau, payload)
+            t_tp = tp.duration
+            print(f"{'TOPP-RA (' + sname + ')':34s} {t_tp:8.3f} {'-':>5s} {'':9s} {tau_r:8.4f} {acc_r:7.4f} {ms2:8.1f}")
+        summary.append((label, ref.total_time, best, t1, base.total_time, t_tp))
+
+    print("\nRatios (targets: refined / best known <= 1.01; OCQS / TOPP-RA <= 1)")
+    print(f"{'':34s} {'ref/best':>9s} {'target':>8s} {'OCQS/TOPP-RA':>13s} {'ref/TOPP-RA':>12s}")
+    for label, t_ref, best, t1, t_ocqs, t_tp in summary:
+        rb = f"{t_ref / best:9.4f}" if best else f"{'-':>9s}"
+        tg = f"{'<= ' + format(TARGET[t1], '.2f'):>8s}" if t1 in TARGET else f"{'':8s}"
+        ot = f"{t_ocqs / t_tp:13.3f}" if t_tp else f"{'-':>13s}"
+        rt = f"{t_ref / t_tp:12.3f}" if t_tp else f"{'-':>12s}"
+        print(f"{label:34s} {rb} {tg} {ot} {rt}")
+
+
+if __name__ == "__main__":
+    main()
