@@ -48,6 +48,9 @@ def format_table(resp: PlanResponse) -> str:
                  ", ".join(f"{k} {v:.4f}" for k, v in worst.items()))
     for v in rep.checks.violations:
         lines.append("  violation: " + v)
+    if rep.timing is not None:
+        lines.append(f"timing       planned {rep.timing.planned_time:.6f} s, slowed down {rep.timing.dilation:.9f}x "
+                     f"to {resp.total_time:.6f} s")
     lines.append(f"compute      {rep.compute_ms:.1f} ms")
     r = rep.refine
     if r is not None:

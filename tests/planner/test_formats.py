@@ -304,3 +304,10 @@ def test_command_line_ros2_without_points_is_status_2(tmp_path, capsys):
     assert "sample_rate" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         planner_main(["plan", str(path), "--format", "yaml"])
+
+
+def test_table_names_the_slow_down(tmp_path, capsys):
+    path = tmp_path / "request.json"
+    path.write_text(json.dumps({**BASE, "timing": {"min_duration": 20.0}}), encoding="utf-8")
+    assert planner_main(["plan", str(path), "--table"]) == 0
+    assert "to 20.000000 s" in capsys.readouterr().out
