@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import sqlite3
 import sys
 from contextlib import asynccontextmanager
 
@@ -22,7 +23,7 @@ from .middleware import BodySizeLimit, ErrorGuard, RequireApiKey
 from .routers import health, page, plan, plans, robots
 from .services.auth import ApiKeys, exposure_problems
 from .services.planning import PlanningPool
-from .services.store import open_store
+from .services.store import StoreConfigError, open_store
 from .services.viewer import plan_the_example, start_viewer
 
 log = logging.getLogger("ocqs.server")
@@ -117,8 +118,9 @@ def _openapi_with_the_example(app: FastAPI) -> dict:
 def serve(host: str | None = None, port: int | None = None) -> int:
     """Run the service with uvicorn (blocks); host and port override the settings.
 
-    Exit status 2 without serving when a setting is invalid, or when serving would expose the
-    plans to other machines without API keys (see :func:`services.auth.exposure_problems`).
+    Exit status 2 without serving when a setting is invalid, when the plan store cannot open,
+    or when serving would expose the plans to other machines without API keys (see
+    :func:`services.auth.exposure_problems`).
     """
     import uvicorn
 
@@ -135,6 +137,11 @@ def serve(host: str | None = None, port: int | None = None) -> int:
     if problems:
         for problem in problems:
             print(f"error: not serving: {problem}.", file=sys.stderr)
+        return 2
+    try:  # a store that cannot open is said here, not as a traceback of the lifespan
+        open_store(settings).close()
+    except (OSError, sqlite3.Error, StoreConfigError) as exc:
+        print(f"error: not serving: cannot open the plan store {_store_where(settings)}: {exc}", file=sys.stderr)
         return 2
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port, log_level=settings.log_level)
     return 0

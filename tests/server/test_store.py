@@ -333,3 +333,20 @@ def test_a_store_url_this_build_cannot_open_is_a_clear_error(url, monkeypatch, c
     monkeypatch.setenv("OCQS_STORE_URL", url)
     assert serve() == 2  # before anything binds
     assert "OCQS_STORE_URL" in capsys.readouterr().err
+
+
+def test_serve_says_so_when_the_store_cannot_open(tmp_path, monkeypatch, capsys):
+    import uvicorn
+
+    from server import serve
+
+    calls = []
+    monkeypatch.setattr(uvicorn, "run", lambda app, **kw: calls.append(kw))
+    in_the_way = tmp_path / "a-file"
+    in_the_way.write_text("not a folder")
+    monkeypatch.setenv("OCQS_DATA_DIR", str(in_the_way))
+    assert serve() == 2 and calls == []
+    err = capsys.readouterr().err
+    assert "cannot open the plan store" in err and str(in_the_way / "plans.sqlite3") in err
+    monkeypatch.setenv("OCQS_DATA_DIR", str(tmp_path / "fine"))
+    assert serve() == 0 and len(calls) == 1
