@@ -237,7 +237,8 @@ def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     sync = None
     if problem.mode == "constrained":
         lim = problem.limits
-        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration)
+        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration,
+                                        jlim=lim.jerk if problem.continuity == "C2" else None)
     return per_joint, sync, max(float(per_joint.max()), sync or 0.0)
 
 

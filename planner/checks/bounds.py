@@ -310,6 +310,68 @@ def _window_times(x, wa, wb, V, A, slack, n):
 
 
 @njit(cache=True)
+def _window_stretches(x, wa, wb, slack, n):
+    """The stretches of every window (a, b) of one joint's values: (window, distance, kind,
+    ends at a plan's end) with kind 0: zero velocity at both ends, 1: a free speed at one,
+    2: at both (a window without an interior reversal); the distances shortened by slack."""
+    cap = 0
+    for w in range(len(wa)):
+        cap += wb[w] - wa[w] + 1
+    win = np.zeros(cap, np.int64)
+    dist = np.zeros(cap)
+    kind = np.zeros(cap, np.int64)
+    rest = np.zeros(cap)
+    e = np.empty(n + 1)
+    c = 0
+    for w in range(len(wa)):
+        a, b = wa[w], wb[w]
+        m = 0
+        e[0] = x[a]
+        ext = x[a]
+        sgn = 0.0
+        for i in range(a + 1, b + 1):
+            v = x[i]
+            if v == x[i - 1]:
+                continue
+            if sgn == 0.0:
+                sgn = 1.0 if v > x[a] else -1.0
+                ext = v
+            elif (v - ext) * sgn > 0.0:
+                ext = v
+            elif (ext - v) * sgn > slack:
+                m += 1
+                e[m] = ext
+                sgn = -sgn
+                ext = v
+        if sgn == 0.0:
+            continue
+        m += 1
+        e[m] = ext if abs(x[b] - ext) <= slack else x[b]
+        for k in range(m):
+            r0 = (a == 0) if k == 0 else False  # the plan's start: at rest with a = 0
+            r1 = (b == n - 1) if k == m - 1 else False
+            z0 = True if k > 0 else r0  # a zero-velocity instant at this end
+            z1 = True if k < m - 1 else r1
+            win[c] = w
+            dist[c] = max(abs(e[k + 1] - e[k]) - slack, 0.0)
+            kind[c] = (0 if z0 else 1) + (0 if z1 else 1)
+            rest[c] = (1.0 if r0 else 0.0) + (1.0 if r1 else 0.0)
+            c += 1
+    return win[:c], dist[:c], kind[:c], rest[:c]
+
+
+def _window_times_c2(x, wa, wb, V, A, J, slack, n) -> np.ndarray:
+    """Jerk-aware window times: a stretch between two zero-velocity instants takes
+    :func:`stretch_time_c2` (the acceleration zero at the plan's start and end, free at
+    reversals); a stretch with a free speed at an edge keeps its C1 time (edge_time, d / V),
+    which C2's limits only make longer."""
+    win, d, kind, rest = _window_stretches(x, wa, wb, slack, n)
+    t = np.where(kind == 0, stretch_time_c2(d, V, A, J, rest),
+                 np.where(kind == 1, edge_time(d, V, A), d / V))
+    return np.bincount(win, weights=t, minlength=len(wa))
+
+
+@njit(cache=True)
 def _longest_chain(n, wa, wb, wt):
     """best[b] = the largest sum of window times over chains of disjoint windows ending by
     via b (windows sorted by their end)."""
@@ -323,7 +385,7 @@ def _longest_chain(n, wa, wb, wt):
     return best[n - 1]
 
 
-def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = None) -> float:
+def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = None, jlim=None) -> float:
     """A lower bound on the total time of every plan whose joints pass via-point i at one
     shared instant (constrained mode), verified within the verifier's tolerances.
 
@@ -333,7 +395,8 @@ def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = Non
     any joints. That is the least sum of segment durations under all the window constraints
     (a longest path in their DAG: the constraints are differences of the via instants), so
     no solver is needed and nothing is left to certify (docs/ALGORITHM.md, "Synchronised
-    bound")."""
+    bound"). With ``jlim`` (C2 plans) the stretches between zero-velocity instants take
+    their jerk-aware time."""
     via = np.asarray(via, float)
     n, N = via.shape
     if n < 2:
@@ -344,8 +407,12 @@ def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = Non
     wins = np.array(windows(n, [_turning_rows(via[:, j]) for j in range(N)], span), np.int64)
     wt = np.zeros(len(wins))
     for j in range(N):
-        w = _window_times(np.ascontiguousarray(via[:, j]), wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]),
-                          float(slack[j]), n)
+        x = np.ascontiguousarray(via[:, j])
+        if jlim is None:
+            w = _window_times(x, wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]), float(slack[j]), n)
+        else:
+            w = _window_times_c2(x, wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]), float(jlim[j]),
+                                 float(slack[j]), n)
         wt = np.maximum(wt, w)  # of one window, the slowest joint binds
     order = np.argsort(wins[:, 1], kind="stable")
     best = _longest_chain(n, wins[order, 0], wins[order, 1], wt[order])

@@ -229,8 +229,12 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     # duration, relative; a short last phase would have changed by far more).
     ramps = np.flatnonzero(jerks != 0.0)
     if len(ramps):
-        i = int(ramps[np.argmax(durs[ramps])])
-        jerks[i] += (ab - (aa + float(np.dot(durs, jerks)))) / durs[i]
+        miss = ab - (aa + float(np.dot(durs, jerks)))
+        # the phase whose jerk stays furthest inside the limit after the change (a phase at J
+        # pushed up by 1e-12 / its duration would pass the limit; a short one changes most)
+        after = np.abs(jerks[ramps] + miss / durs[ramps])
+        i = int(ramps[np.argmin(after / J - 1e-3 * durs[ramps] / durs.sum())])
+        jerks[i] += miss / durs[i]
     cfs = np.empty((len(durs), 4))
     p, v, a = pa, va, aa
     for k, (t, j) in enumerate(zip(durs, jerks)):

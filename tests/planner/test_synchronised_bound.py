@@ -119,3 +119,21 @@ def test_the_bound_of_the_c2_per_joint_bound_case_is_below_its_verified_plans():
     p = plan_verified(Problem(np.array([[0.0], [1.0], [-1.0]]), lim, continuity="C2", refine=True))
     assert p.lower_bound <= p.total_time
     assert synchronised_lower_bound(p.problem.via_points, [1.0], [100.0]) <= p.total_time
+
+
+def test_the_report_case_in_c2_is_bounded_by_jerk_aware_windows():
+    """C2: the stretches between zero-velocity instants take their jerk-aware time
+    (checks.bounds.stretch_time_c2); 14.836 s on the report's case, above the per-joint
+    13.598 s and below the best-known C2 plan, 16.032 s."""
+    p = plan_verified(puma_problem(continuity="C2", search=False))
+    assert max(p.lower_bound_per_joint) == pytest.approx(13.598, abs=1e-3)
+    assert 14.8 <= p.lower_bound_synchronised <= 16.032
+    assert p.lower_bound == p.lower_bound_synchronised <= p.total_time
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(200))
+def test_many_random_c2_plans_stay_above_the_synchronised_bound(seed):
+    for search in (True, False):
+        p = plan_verified(random_problem(np.random.default_rng(5000 + seed), "C2", search))
+        assert p.lower_bound_synchronised <= p.total_time * (1 + 1e-12)
