@@ -25,7 +25,6 @@ import dataclasses
 import sqlite3
 import threading
 import time
-import zlib
 from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
@@ -169,7 +168,7 @@ CREATE TABLE IF NOT EXISTS plans (
     ok           INTEGER NOT NULL,
     compute_ms   REAL NOT NULL,
     size         INTEGER NOT NULL,                   -- bytes of the JSON (the byte bound counts these)
-    body         BLOB NOT NULL                       -- the JSON, zlib-compressed
+    body         BLOB NOT NULL                       -- the JSON, as POST /plan returned it
 );
 CREATE INDEX IF NOT EXISTS plans_created ON plans (created);
 CREATE INDEX IF NOT EXISTS plans_owner ON plans (owner, seq);
@@ -188,8 +187,11 @@ class SQLitePlanStore(PlanStore):
     """Plans in one SQLite file (the stdlib ``sqlite3``), safe to use from many threads.
 
     One connection guarded by a lock: SQLite serialises writers anyway, and a plan is written
-    once. ``synchronous=NORMAL`` in WAL mode: a commit is durable across a crash of the process
-    (it is in the log); a power loss may lose the last commits, never the database.
+    once. The JSON is kept as it is, not compressed: the routes read and write the store on the
+    event loop, and zlib would take most of the time (about 130 ms to halve a 10 MB plan of
+    100000 samples, against some 60 ms for SQLite to write it whole). ``synchronous=NORMAL``
+    in WAL mode: a commit is durable across a crash of the process (it is in the log); a power
+    loss may lose the last commits, never the database.
     """
 
     def __init__(self, path: str | Path, capacity: int, max_bytes: int, max_age: float = float("inf")):
@@ -218,7 +220,6 @@ class SQLitePlanStore(PlanStore):
         if self.capacity == 0 or size > self.max_bytes:
             return False
         s = plan.summary
-        blob = zlib.compress(plan.body, 1)
         with self._lock:
             db = self._db
             db.execute("BEGIN IMMEDIATE")
@@ -226,7 +227,7 @@ class SQLitePlanStore(PlanStore):
                 db.execute("DELETE FROM plans WHERE id = ?", (s.id,))
                 db.execute(f"INSERT INTO plans ({_SUMMARY}, owner, size, body) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                            (s.id, s.created, s.robot, s.mode, s.n_via_points, s.total_time, int(s.ok), s.compute_ms,
-                            plan.owner, size, blob))
+                            plan.owner, size, plan.body))
                 self._drop(db)
                 db.execute("COMMIT")
             except BaseException:
@@ -254,7 +255,7 @@ class SQLitePlanStore(PlanStore):
                                    (plan_id, *args)).fetchone()
         if row is None:
             return None
-        return StoredPlan(summary=_summary(row[:8]), body=zlib.decompress(row[9]), owner=row[8])
+        return StoredPlan(summary=_summary(row[:8]), body=bytes(row[9]), owner=row[8])
 
     def summaries(self, owner=_ANY) -> list[PlanSummary]:
         where, args = self._where(owner)
