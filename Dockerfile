@@ -1,6 +1,9 @@
 # ocqs: the planning service (API on 8000) with its browser viewer (8080).
 #   docker build -t ocqs .
-#   docker run --rm -p 8000:8000 -p 8080:8080 ocqs
+#   docker run --rm -p 8000:8000 -e OCQS_API_KEYS=KEY -e OCQS_VIEWER=false ocqs   # with access keys
+#   docker run --rm -p 8000:8000 -p 8080:8080 -e OCQS_ALLOW_OPEN=1 ocqs          # open: a trusted network only
+# Off loopback the service refuses to start without OCQS_API_KEYS (and the viewer, which has
+# no access control, without OCQS_ALLOW_OPEN=1). Plans are kept in SQLite under the volume.
 # tests/test_packaging.py replays this recipe without Docker: keep the dependency install and
 # the package install as `pip install` lines, and the CMD in exec form.
 FROM python:3.11-slim
@@ -12,6 +15,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_ROOT_USER_ACTION=ignore
 
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin ocqs
+RUN mkdir -p /home/ocqs/data && chown ocqs:ocqs /home/ocqs/data
 
 WORKDIR /app
 
@@ -34,6 +38,9 @@ ENV OCQS_HOST=0.0.0.0 \
     OCQS_VIEWER=true \
     OCQS_VIEWER_HOST=0.0.0.0 \
     OCQS_VIEWER_PORT=8080
+
+ENV OCQS_DATA_DIR=/home/ocqs/data
+VOLUME /home/ocqs/data
 
 EXPOSE 8000 8080
 
