@@ -15,7 +15,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PIP_ROOT_USER_ACTION=ignore
 
 RUN useradd --create-home --uid 10001 --shell /usr/sbin/nologin ocqs
-RUN mkdir -p /home/ocqs/data && chown ocqs:ocqs /home/ocqs/data
+RUN mkdir -p /home/ocqs/.local/share/ocqs && chown -R ocqs:ocqs /home/ocqs/.local
 
 WORKDIR /app
 
@@ -39,8 +39,8 @@ ENV OCQS_HOST=0.0.0.0 \
     OCQS_VIEWER_HOST=0.0.0.0 \
     OCQS_VIEWER_PORT=8080
 
-ENV OCQS_DATA_DIR=/home/ocqs/data
-VOLUME /home/ocqs/data
+# the plan store's default folder (OCQS_DATA_DIR) for the ocqs user
+VOLUME /home/ocqs/.local/share/ocqs
 
 EXPOSE 8000 8080
 
