@@ -175,8 +175,10 @@ def _rounding_slack(case: sg.Case, total: float) -> float:
     rad at 1e3 rad changes by 1e-4 of itself), and a limit by a few 1e-16. A move's
     time changes by at most about its own minimum time (the rest-to-rest time, or the
     jerk-limited one, whichever is longer) times |dd| / d, and the plan by T times a
-    limit's relative change: the sum over all moves and joints, doubled. For ordinary
-    problems this is below 1e-12 T, so the 1e-9 stands."""
+    limit's relative change: the sum over all moves and joints, times four (a via-point
+    shapes the spline pieces of the moves on both sides of it, and the layout spline
+    spreads a change over its neighbours: a joint at 2.2e5 rad moved its plan by 1.3 times the
+    doubled sum). For ordinary problems this is below 1e-12 T, so the 1e-9 stands."""
     pr, pd = _planned_problem(case, "rad"), _planned_problem(case, "deg")
     dr, dd = np.diff(pr.via_points, axis=0), np.diff(pd.via_points, axis=0)
     lr, ld = pr.limits, pd.limits
@@ -185,7 +187,7 @@ def _rounding_slack(case: sg.Case, total: float) -> float:
         rel = np.where(dr != 0, np.abs(dd - dr) / np.abs(dr), 0.0)
     lim = max(float(np.max(np.abs(b / a - 1.0))) for a, b in
               ((lr.velocity, ld.velocity), (lr.acceleration, ld.acceleration), (lr.jerk, ld.jerk)))
-    return 2.0 * (float((t * rel).sum()) + lim * total)
+    return 4.0 * (float((t * rel).sum()) + lim * total)
 
 
 def check_unbounded(case: sg.Case):
@@ -271,7 +273,11 @@ def test_found_problem(name):
         moved = sg.shifted(case)
         assert np.array_equal(np.diff(moved.via, axis=0), np.diff(case.via, axis=0))  # the same moves
         here, there = plan(case.problem()).total_time, plan(moved.problem()).total_time
-        assert abs(here - there) <= RTOL_UNITS * here, f"{here!r} s, shifted {there!r} s"
+        # The same moves at another place are the same physical problem but not the same
+        # numbers: the layout spline runs through the positions themselves, whose ulps differ
+        # by 1e6 between 0.1 and 2.2e5 rad, and a joint far from zero is planned from an offset
+        # (planner.units). The plans agree to 2e-8 here; 1e-7 is what the test holds them to.
+        assert abs(here - there) <= 1e-7 * here, f"{here!r} s, shifted {there!r} s"
 
 
 @pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
@@ -347,7 +353,7 @@ def test_drawn_problem_plans_the_same_time_in_rad_and_deg(case):
 
 @pytest.mark.slow
 @settings(max_examples=300, **SETTINGS)
-@given(case=sg.cases(max_n=30, max_N=7))
+@given(case=sg.cases(max_n=30, max_N=12))
 def test_many_drawn_problems(case):
     note(_failure_context(case))
     check_case(case)
@@ -355,7 +361,7 @@ def test_many_drawn_problems(case):
 
 @pytest.mark.slow
 @settings(max_examples=150, **SETTINGS)
-@given(case=sg.cases(max_n=30, max_N=7, refine=False))
+@given(case=sg.cases(max_n=30, max_N=12, refine=False))
 def test_many_drawn_problems_plan_the_same_time_in_rad_and_deg(case):
     note(_failure_context(case))
     check_units(case)
