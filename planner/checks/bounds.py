@@ -265,51 +265,6 @@ def _edge(d, V, A):
 
 
 @njit(cache=True)
-def _window_times(x, wa, wb, V, A, slack, n):
-    """:func:`window_time` of one joint's values x for every window (wa[i], wb[i])."""
-    out = np.zeros(len(wa))
-    e = np.empty(n + 1)
-    for w in range(len(wa)):
-        a, b = wa[w], wb[w]
-        # turning values of x[a..b], plateaus merged, reversals filtered at depth slack
-        m = 0
-        e[0] = x[a]
-        ext = x[a]
-        sgn = 0.0
-        for i in range(a + 1, b + 1):
-            v = x[i]
-            if v == x[i - 1]:
-                continue
-            if sgn == 0.0:
-                sgn = 1.0 if v > x[a] else -1.0
-                ext = v
-            elif (v - ext) * sgn > 0.0:
-                ext = v
-            elif (ext - v) * sgn > slack:
-                m += 1
-                e[m] = ext
-                sgn = -sgn
-                ext = v
-        if sgn == 0.0:
-            continue  # the joint does not move in this window
-        m += 1
-        e[m] = ext if abs(x[b] - ext) <= slack else x[b]
-        t = 0.0
-        for k in range(m):
-            d = max(abs(e[k + 1] - e[k]) - slack, 0.0)
-            rest0 = (a == 0) if k == 0 else True
-            rest1 = (b == n - 1) if k == m - 1 else True
-            if rest0 and rest1:
-                t += _rr(d, V, A)
-            elif rest0 or rest1:
-                t += _edge(d, V, A)
-            else:
-                t += d / V
-        out[w] = t
-    return out
-
-
-@njit(cache=True)
 def _window_stretches(x, wa, wb, slack, n):
     """The stretches of every window (a, b) of one joint's values: (window, distance, kind,
     ends at a plan's end) with kind 0: zero velocity at both ends, 1: a free speed at one,
@@ -360,14 +315,15 @@ def _window_stretches(x, wa, wb, slack, n):
     return win[:c], dist[:c], kind[:c], rest[:c]
 
 
-def _window_times_c2(x, wa, wb, V, A, J, slack, n) -> np.ndarray:
-    """Jerk-aware window times: a stretch between two zero-velocity instants takes
-    :func:`stretch_time_c2` (the acceleration zero at the plan's start and end, free at
-    reversals); a stretch with a free speed at an edge keeps its C1 time (edge_time, d / V),
-    which C2's limits only make longer."""
+def _window_times(x, wa, wb, V, A, slack, n, J=None) -> np.ndarray:
+    """:func:`window_time` of one joint's values x for every window (wa[i], wb[i]); with J
+    (C2) a stretch between two zero-velocity instants takes :func:`stretch_time_c2` (the
+    acceleration zero at the plan's start and end, free at reversals), while a stretch with
+    a free speed at an edge keeps its C1 time (edge_time, d / V), which C2's limits only
+    make longer."""
     win, d, kind, rest = _window_stretches(x, wa, wb, slack, n)
-    t = np.where(kind == 0, stretch_time_c2(d, V, A, J, rest),
-                 np.where(kind == 1, edge_time(d, V, A), d / V))
+    inner = rest_to_rest_time(d, V, A) if J is None else stretch_time_c2(d, V, A, J, rest)
+    t = np.where(kind == 0, inner, np.where(kind == 1, edge_time(d, V, A), d / V))
     return np.bincount(win, weights=t, minlength=len(wa))
 
 
@@ -408,11 +364,8 @@ def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = Non
     wt = np.zeros(len(wins))
     for j in range(N):
         x = np.ascontiguousarray(via[:, j])
-        if jlim is None:
-            w = _window_times(x, wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]), float(slack[j]), n)
-        else:
-            w = _window_times_c2(x, wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]), float(jlim[j]),
-                                 float(slack[j]), n)
+        w = _window_times(x, wins[:, 0], wins[:, 1], float(vlim[j]), float(alim[j]), float(slack[j]), n,
+                          None if jlim is None else float(jlim[j]))
         wt = np.maximum(wt, w)  # of one window, the slowest joint binds
     order = np.argsort(wins[:, 1], kind="stable")
     best = _longest_chain(n, wins[order, 0], wins[order, 1], wt[order])
