@@ -56,6 +56,7 @@ class Case:
     refine: bool = False
     search: bool = True
     robot_ranges: bool = False  # the request leaves limits.position out (the PUMA 600's ranges apply)
+    may_refuse: bool = False  # an InvalidProblem naming via_points is an answer too (moves below meaning)
     seed: int | None = None
     notes: list[str] = field(default_factory=list)
 
@@ -417,6 +418,34 @@ FOUND = {
         "velocity": [2.997532771050403], "acceleration": [6.180177915466016], "jerk": [5.33655306232698],
         "mode": "unconstrained", "continuity": "C1", "search": False, "shift": True,
     },
+    # C1, search off, a joint with A / V = 5.4e6 holding still on its bound after one move
+    # (A T / V ~ 9e9): a velocity jump of 5.2e-7 V at t = 1620 s.
+    "c1_stiff_joint_velocity_jump": {
+        "via_points": [[-1.1027128883559738, -2.0632113905077], [-1.1558565884369156, -2.0294051881561064],
+                       [-1.2431260106482833, -2.0294051881561064], [-1.5275355419737404, -2.0294051881561064],
+                       [-1.3596634585727583, -2.0294051881561064], [-1.301376675714817, -2.0294051881561064]],
+        "velocity": [0.0006024450513909607, 2.8856761759733542e-05],
+        "acceleration": [0.0013167382333775055, 155.15262315336386], "jerk": [281609.0165673629, 892.1099540983556],
+        "position": {"lower": [-3.7447281663454985, -2.2372641653059313],
+                     "upper": [-0.2552537073102559, -2.0294051881561064]},
+        "mode": "unconstrained", "continuity": "C1", "search": False,
+    },
+    # C2: tiny moves next to large ones, a velocity jump of 6.1e-7 V at t = 5.63 s.
+    "c2_tiny_next_to_large_velocity_jump": {
+        "via_points": [[0.0, 0.0], [-5.937795172444006, 8.780022130299913e-08], [-5.937795177868445, 19.77164376918789],
+                       [-1124.1452412759586, 4.579783247792477]],
+        "velocity": [1.3247879045401239, 1.7605498182897379], "acceleration": [1.3232254642779124, 5.269377885368356],
+        "jerk": [1.0377882235428193, 0.46968560311766644],
+        "mode": "constrained", "continuity": "C2",
+    },
+    # A move of 2.2e-313 rad (subnormal) was refused naming limits.velocity (the joint's
+    # position scale overflowed V / s). Such a move means nothing: a verified plan or an
+    # InvalidProblem naming via_points are both answers (may_refuse).
+    "subnormal_move": {
+        "via_points": [[0.0, 0.0], [0.0, 2.2250738585e-313], [1.0, 2.2250738585e-313]],
+        "velocity": [1.0, 1.0], "acceleration": [1.0, 1.0], "jerk": [1.0, 1.0],
+        "mode": "constrained", "continuity": "C1", "search": False, "may_refuse": True,
+    },
 }
 
 
@@ -437,7 +466,7 @@ def found_case(name: str) -> Case:
     lower = np.array(pos["lower"], float) if pos else np.full(N, -np.inf)
     upper = np.array(pos["upper"], float) if pos else np.full(N, np.inf)
     return Case(name, via, np.array(f["velocity"]), np.array(f["acceleration"]), np.array(f["jerk"]), lower, upper,
-                f["mode"], f["continuity"], search=f.get("search", True))
+                f["mode"], f["continuity"], search=f.get("search", True), may_refuse=f.get("may_refuse", False))
 
 
 def long_stretch_c2_case(mode: str = "constrained", seconds: float = 1e4) -> Case:
@@ -467,8 +496,10 @@ def cases(draw, max_n: int = 12, max_N: int = 7, refine: bool = True, c2: bool =
         V[j], A[j], J[j] = (10.0 ** draw(exps, label=f"joint {j} log10 {q}") for q in "VAJ")
         if pattern == "hours":
             V[j] = 10.0 ** draw(st.floats(-5.0, -2.0), label=f"joint {j} log10 V (hours)")
-        steps = draw(st.lists(st.floats(-1.0, 1.0, allow_nan=False), min_size=n - 1, max_size=n - 1),
-                     label=f"joint {j} steps")
+        # Fractions below 1e-12 are drawn as 0: hypothesis likes 1e-288 and subnormals, moves no
+        # program makes (FOUND["subnormal_move"] keeps one).
+        unit = st.floats(-1.0, 1.0, allow_nan=False).map(lambda x: 0.0 if abs(x) < 1e-12 else x)
+        steps = draw(st.lists(unit, min_size=n - 1, max_size=n - 1), label=f"joint {j} steps")
         s = np.array([0.0] + steps)
         if pattern == "walk":
             s *= 10.0 ** draw(st.floats(-3.0, 0.5), label=f"joint {j} log10 step")

@@ -85,7 +85,7 @@ def _expect_plan(case: sg.Case, result, exc, units):
         raise AssertionError(f"crash ({units}): {type(cause).__name__}: {cause}") from exc
     assert _names_a_field(exc) or not isinstance(exc, (ValidationError, InvalidProblem)), \
         f"error without a field: {type(exc).__name__}: {exc}"
-    if case.no_motion:
+    if case.no_motion or case.may_refuse:
         assert isinstance(exc, InvalidProblem) and exc.field == "via_points", f"{type(exc).__name__}: {exc}"
         return None
     raise Refused(f"feasible problem refused ({units}): {type(exc).__name__}: {exc}")
@@ -156,7 +156,7 @@ def check_units(case: sg.Case, key=None):
             result = _expect_plan(case, *_plan_or_error(case, units), units)
             if result is not None:
                 times[units] = _times(result)
-    if case.no_motion:
+    if case.no_motion or (case.may_refuse and len(times) < 2):
         return
     assert len(times) == 2, "no plan to compare (check_case failed on this problem)"
     rad, deg = times["rad"][1], times["deg"][1]
