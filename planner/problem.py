@@ -14,6 +14,7 @@ import numpy as np
 from .errors import InvalidProblem
 
 MODES = ("constrained", "unconstrained")
+TINY_MOVE = 1e-290  # a move between via-points below this (near the subnormal range) is refused
 CONTINUITIES = ("C1", "C2")
 
 
@@ -77,6 +78,13 @@ class Problem:
             i, j = np.argwhere(~np.isfinite(via))[0]
             raise InvalidProblem(f"row {i}, joint {j} is not a finite number", field="via_points")
         n, N = via.shape
+        moves = np.abs(np.diff(via, axis=0))
+        tiny = (moves > 0) & (moves < TINY_MOVE)
+        if tiny.any():
+            i, j = (int(x) for x in np.argwhere(tiny)[0])
+            raise InvalidProblem(f"joint {j} moves by {moves[i, j]:.3g} between rows {i} and {i + 1}: a move below "
+                                 f"{TINY_MOVE:g} cannot be planned in floating point (its arithmetic underflows); "
+                                 f"make it 0 or larger", field="via_points")
         self.via_points = via
         lim = self.limits
         lim.velocity = _vector(lim.velocity, "limits.velocity", N, positive=True)
