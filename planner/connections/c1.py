@@ -162,9 +162,12 @@ def profile(T, pa, va, pb, vb, V, A) -> Connection:
     # What the coast velocity's rounding leaves of the end position (5.6e-10 rad seen under
     # V / A = 4e8): a linear correction in time puts the end exactly on pb; it adds
     # (pb - p) / T to the velocity, far below the verifier's 1e-7 V.
-    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
-    cfs[:, 0] += (pb - p) * starts / T
-    cfs[:, 1] += (pb - p) / T
+    # A miss within a few ulps of the positions is their rounding, not the profile's: spread
+    # over a short connection it would jump the velocity by far more than it moves the end.
+    if abs(pb - p) > 4.0 * np.spacing(max(abs(pa), abs(pb))):
+        starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
+        cfs[:, 0] += (pb - p) * starts / T
+        cfs[:, 1] += (pb - p) / T
     return Connection(durs, cfs, "ramp")
 
 
@@ -453,8 +456,11 @@ def profiles_kernel(T, pa, va, pb, vb, V, A, durs, coeffs):
                 coeffs[k, j, 0, 0], coeffs[k, j, 0, 1], coeffs[k, j, 0, 2], coeffs[k, j, 0, 3] = a, u, 0.0, 0.0
                 c = 1
                 p = a + u * t
-            # the end exactly on b: a linear correction in time (see profile)
+            # the end exactly on b: a linear correction in time (see profile), unless the miss
+            # is the positions' own rounding
             miss, start = b - p, 0.0
+            if abs(miss) <= 4.0 * np.spacing(max(abs(a), abs(b))):
+                miss = 0.0
             for q in range(c):
                 coeffs[k, j, q, 0] += miss * start / t
                 coeffs[k, j, q, 1] += miss / t

@@ -244,6 +244,8 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     # the target (it adds delta/T to the velocity, a few 1e-10, and leaves acceleration and
     # jerk unchanged).
     delta = pb - p
+    if abs(delta) <= 4.0 * np.spacing(max(abs(pa), abs(pb))):
+        delta = 0.0  # the positions' own rounding: spread over a short connection it would jump the velocity
     starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
     cfs[:, 0] += delta * starts / total
     cfs[:, 1] += delta / total

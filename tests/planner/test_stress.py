@@ -265,9 +265,9 @@ def test_c2_stretch_of_hours(mode, seconds):
 # Found at the end of a session and not fixed yet: each a planner bug, strict (the test fails
 # the day it passes, so the mark comes off with the fix).
 OPEN = {
-    "c1_stiff_joint_velocity_jump": "C1: a connection's end correction jumps the velocity by 5e-7 V "
-                                    "(V = 2.9e-5 against A = 155 over 1620 s)",
-    "c2_tiny_next_to_large_velocity_jump": "C2: a 5e-9 rad move next to a 1100 rad one: a velocity jump of 6e-7 V",
+    "c2_tiny_next_to_large_velocity_jump": "C2: Ruckig misses a connection's target by 6.6e-7 rad (a 1100 rad move "
+                                           "from a pair 5e-9 from the last via-point) and the linear correction of "
+                                           "the miss jumps the velocity by 6e-7 V",
 }
 
 
