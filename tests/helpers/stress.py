@@ -56,9 +56,9 @@ class Case:
     refine: bool = False
     search: bool = True
     robot_ranges: bool = False  # the request leaves limits.position out (the PUMA 600's ranges apply)
-    may_refuse: bool = False  # an InvalidProblem naming via_points is an answer too (moves below meaning)
     seed: int | None = None
     notes: list[str] = field(default_factory=list)
+    may_refuse: bool = False  # an InvalidProblem naming via_points is an answer too (moves below meaning)
 
     @property
     def n(self) -> int:
@@ -309,7 +309,8 @@ def generate(seed: int, size: Size = FULL, kind: str | None = None, continuity: 
     search = bool(rng.random() < 0.85)
     robot_ranges = bool(N == 6 and np.array_equal(lower, PUMA600.lower) and np.array_equal(upper, PUMA600.upper)
                         and rng.random() < 0.7)
-    return Case(kind, via, V, A, J, lower, upper, mode, continuity, refine, search, robot_ranges, seed, notes)
+    return Case(kind, via, V, A, J, lower, upper, mode, continuity, refine, search, robot_ranges=robot_ranges,
+                seed=seed, notes=notes)
 
 
 def hold_still_case(n: int = 180, mode: str = "constrained", continuity: str = "C1") -> Case:
