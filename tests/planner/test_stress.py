@@ -2,30 +2,35 @@
 
 Long programs (C1 up to 1000 via-points, C2 up to 200), joints that move once and then hold
 still or never move, repeated rows, limits spread over 12 decades, stretches of hours, tiny
-moves next to large ones; both modes, C1 and C2, with and without the search and refine.
+moves next to large ones, joints far from zero, tight ranges; both modes, C1 and C2, with
+and without the search and refine.
 
 Every problem is planned in rad and in deg. In rad, 6 joints go the way of ``POST /plan``
 and the command line (``PlanRequest.model_validate`` + ``plan_request``, robot puma600, no
 dynamics, no samples), other joint counts through ``plan(Problem(...))`` with the verifier
-run again on the trajectory (conftest's ``assert_verified``); in deg always the request
-(robot null when not 6 joints), every angle quantity times 180/pi, ``theta_div`` left out.
-For every plan:
+run again on the trajectory (``tests.helpers.plans.assert_verified``); in deg always the
+request (robot null when not 6 joints), every angle quantity times 180/pi, ``theta_div``
+left out. For every plan:
 
 - no exception but the planner's errors and pydantic's ``ValidationError``, each naming its
   field (``InternalError``, an exception that escaped the planner, counts as a crash); and
   since every generated problem is feasible (no torque limits, via-points within the bounds:
   stopping at every via-point is a trajectory) no error at all, except for a program without
-  motion (all rows equal), an ``InvalidProblem`` naming ``via_points``;
+  motion (all rows equal), an ``InvalidProblem`` naming ``via_points`` (also accepted for a
+  pinned move of 2e-313 rad, ``Case.may_refuse``);
 - the verifier passes it;
 - its total time is at least ``bounds.va_lower_bound`` of the problem the planner received
-  times (1 - 1e-12), and at least the reported ``lower_bound`` (the jerk-aware one in C2)
-  to 1e-12; with refine, the refined time (when kept) is not below the reported bound;
-- separately: rad and deg plan the same total time to 1e-9 relative (with refine, the OCQS
-  plan it starts from: IPOPT's iterates are not invariant under a rounding of the units).
+  times (1 - 1e-12), and at least the reported ``lower_bound`` to 1e-12; with refine, the
+  refined time (when kept) is not below the reported bound;
+- separately: rad and deg plan the same total time to 1e-9 relative, plus what the rounding
+  of the units can move it by (``_rounding_slack``: nothing for ordinary problems); with
+  refine, the OCQS plan it starts from (IPOPT's iterates are not invariant under a rounding);
+- separately, for problems without bounds: the same time with bounds of +-1e9 rad.
 
-Default run: 36 small generated problems, the problems of the classes found (pinned) and a
-few hypothesis examples (about 30 s). ``--runslow`` adds 2,400 seeded problems of full
-size, 6 C2 programs of 100-200 via-points and 450 hypothesis examples.
+Default run: 36 small generated problems, the problems found (``stress.FOUND``, minimised)
+and a few hypothesis examples, well under a minute. ``--runslow`` adds 2,400 seeded problems
+of full size (and their rad/deg and bounds checks), 6 C2 programs of 100-200 via-points and
+450 hypothesis examples: about 45 minutes on two busy cores.
 """
 
 from __future__ import annotations
