@@ -19,6 +19,9 @@ Two kinds of generator, both reproducible:
   in ``LONG_C2``: such a program takes a minute or more to plan), tiny/large moves 300.
 - :func:`cases` (a hypothesis strategy): the same ingredients drawn per joint, so that
   hypothesis can shrink a failure to few rows and joints.
+
+``FOUND`` holds the problems these generators found, minimised (rows and joints removed
+while the failure stayed), each with what went wrong; :func:`found_case` makes a Case of one.
 """
 
 from __future__ import annotations
