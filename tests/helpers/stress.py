@@ -445,6 +445,14 @@ FOUND = {
     # A move of 2.2e-313 rad (subnormal) was refused naming limits.velocity (the joint's
     # position scale overflowed V / s). Such a move means nothing: a verified plan or an
     # InvalidProblem naming via_points are both answers (may_refuse).
+    # Drawn by hypothesis (test_drawn_problem) once its steps below 1e-12 became 0: joint 2
+    # rests for six rows, then moves 0.01 at V = 1e-3; its connection's last ramp rounds to
+    # 5.7e-14 s and the connection ends 1.13e-11 (1.13e-9 of the range) short of the pair.
+    "c1_last_ramp_rounds_away": {
+        "via_points": [[0.0, 0.0, 0.0, 0.0]] * 6 + [[0.0, 0.01, 0.0, 0.0], [0.0, 0.01, 0.0, 0.5]],
+        "velocity": [1.0, 0.001, 1.0, 10000.0], "acceleration": [1.0, 1.0, 1.0, 1.0], "jerk": [1.0, 1.0, 1.0, 1.0],
+        "mode": "constrained", "continuity": "C1",
+    },
     "subnormal_move": {
         "via_points": [[0.0, 0.0], [0.0, 2.2250738585e-313], [1.0, 2.2250738585e-313]],
         "velocity": [1.0, 1.0], "acceleration": [1.0, 1.0], "jerk": [1.0, 1.0],

@@ -377,7 +377,9 @@ def test_the_report_torque_limits_need_no_torque_round(refine_plans):
     p = planned(puma_dynamic_case(PUMA_TORQUE, "C1", refine=True))
     assert p.refine.torque_rounds == 0
     assert max(p.verification.max_ratio["torque"]) < 1.0
-    assert p.total_time == refine_plans("C1", "constrained", True).total_time
+    # the same plan as without the dynamics, to IPOPT's rounding (the program with the torque
+    # rows takes another path to it: a limited-memory Hessian)
+    assert p.total_time == pytest.approx(refine_plans("C1", "constrained", True).total_time, rel=1e-9)
 
 
 @needs_casadi
