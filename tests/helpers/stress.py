@@ -458,6 +458,13 @@ FOUND = {
         "velocity": [1.0, 1.0], "acceleration": [1.0, 1.0], "jerk": [1.0, 1.0],
         "mode": "constrained", "continuity": "C1", "search": False, "may_refuse": True,
     },
+    # C2, search off: a joint with V = 0.01 moving 1000 rad, then 3.2e-8 rad, next to one
+    # moving 1 rad: a velocity jump of 2e-7 V at the end (t = 1e5 s). Found by hypothesis.
+    "c2_tiny_after_long_move_velocity_jump": {
+        "via_points": [[0.0, 0.0], [0.0, 1000.0], [1.0, 1000.0], [1.0, 1000.0000000316228]],
+        "velocity": [1.0, 0.01], "acceleration": [1.0, 1.0], "jerk": [1.0, 1.0],
+        "mode": "constrained", "continuity": "C2", "search": False,
+    },
 }
 
 

@@ -54,7 +54,7 @@ FAST_SEEDS = range(36)
 SLOW_SEEDS = range(1000, 3400)
 LONG_C2_SEEDS = range(6)
 # Seeds of the full-size generator that found a class (small problems: kept in the default run).
-FOUND_SEEDS = ((1146, "walk"), (1152, "walk"), (1555, "hold"))
+FOUND_SEEDS = ((1146, "walk"), (1152, "walk"), (1555, "hold"), (1040, "tiny_large"), (2951, "tiny_large"))
 
 _times_of: dict[tuple, dict] = {}  # key -> check_case's times, kept for the units test
 _judged: set = set()  # keys check_case has seen (passed or failed)
