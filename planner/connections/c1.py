@@ -89,8 +89,11 @@ def is_feasible(T, pa, va, pb, vb, V, A, rtol=1e-9):
     """Whether a connection of duration exactly T exists (vectorised)."""
     T, pa, va, pb, vb, V, A = np.broadcast_arrays(*(np.asarray(x, float) for x in (T, pa, va, pb, vb, V, A)))
     D = pb - pa
-    scale = rtol * (np.abs(D) + V * np.maximum(T, 0.0) + 1e-300) + 1e-13
-    ok = np.abs(vb - va) / A - rtol * np.maximum(T, 1e-300) - 1e-15 <= T
+    # Relative to the move and to the rounding of D itself (4 ulps of the positions): an
+    # absolute 1e-13 let a 4e-9 s connection of 1e-11 rad end 3e-14 short, and the linear
+    # correction of that miss jumped the velocity by 2.5e-6 V.
+    scale = rtol * (np.abs(D) + V * np.maximum(T, 0.0)) + 4.0 * np.spacing(np.maximum(np.abs(pa), np.abs(pb)))
+    ok = np.abs(vb - va) / A * (1.0 - rtol) <= T
     Tc = np.maximum(T, np.abs(vb - va) / A)
     return ok & (_dmin(Tc, va, vb, V, A) <= D + scale) & (_dmax(Tc, va, vb, V, A) + scale >= D)
 
@@ -289,9 +292,9 @@ def is_feasible_scalar(T, pa, va, pb, vb, V, A):
     """Scalar :func:`is_feasible` (rtol 1e-9)."""
     rtol = 1e-9
     D = pb - pa
-    scale = rtol * (abs(D) + V * max(T, 0.0) + 1e-300) + 1e-13
+    scale = rtol * (abs(D) + V * max(T, 0.0)) + 4.0 * np.spacing(max(abs(pa), abs(pb)))
     T0 = abs(vb - va) / A
-    if not T0 - rtol * max(T, 1e-300) - 1e-15 <= T:
+    if not T0 * (1.0 - rtol) <= T:
         return False
     Tc = max(T, T0)
     return (-dmax_scalar(Tc, -va, -vb, V, A) <= D + scale) and (dmax_scalar(Tc, va, vb, V, A) + scale >= D)

@@ -59,8 +59,12 @@ class _Solver:
         # Ruckig's precision is absolute (about 1e-8 in position): solve from the origin,
         # and a small move scaled up to a unit one. Scaling every position, velocity,
         # acceleration, jerk and limit by the same s leaves the durations as they are.
+        # The size of a move is its distance or, when that is smaller, how far the end
+        # states alone carry it (a connection back to its own start, d = 0, from v = 2.5
+        # and a = 1200 spans 1e-2: solved unscaled it missed by 3e-9, 1.7e-7 V over 6 ms).
         d = abs(pb - pa)
-        s = 1.0 / d if 0.0 < d < SMALL else 1.0
+        size = max(d, _excursion(va, aa, A, J), _excursion(vb, ab, A, J))
+        s = 1.0 / size if 0.0 < size < SMALL else 1.0
         # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
         # Python enum does not even name): a long connection is solved in a faster time
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
@@ -126,6 +130,12 @@ class _Numerical(Exception):
 
 
 LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
+
+
+def _excursion(v, a, A, J) -> float:
+    """How far a state (v, a) travels while the limits A and J bring it to rest (to a factor
+    of a few): v^2 / A from the velocity, |a|^3 / J^2 from the acceleration."""
+    return v * v / A + abs(a) ** 3 / (J * J)
 
 
 def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
@@ -221,35 +231,110 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     i_long = int(flat[np.argmax(durs[flat])]) if len(flat) else int(np.argmax(durs))
     total = float(T) if T > 0 and abs(prof.duration - T) <= 1e-9 * T else prof.duration
     durs[i_long] += total - durs.sum()
-    # Ruckig's phase durations are exact to about 1e-12 s only, so its phase states disagree
-    # with the integration of its own jerks by J x 1e-12 in acceleration: a stiff jerk limit
-    # (J / A of 1e5 and more) showed acceleration jumps of 1e-7 A between phases. The pieces
-    # are therefore integrated exactly from the start state, and the longest phase of
-    # non-zero jerk takes up the end acceleration (its jerk changes by about 1e-12 / its
-    # duration, relative; a short last phase would have changed by far more).
-    ramps = np.flatnonzero(jerks != 0.0)
-    if len(ramps):
-        miss = ab - (aa + float(np.dot(durs, jerks)))
-        # the phase whose jerk stays furthest inside the limit after the change (a phase at J
-        # pushed up by 1e-12 / its duration would pass the limit; a short one changes most)
-        after = np.abs(jerks[ramps] + miss / durs[ramps])
-        i = int(ramps[np.argmin(after / J - 1e-3 * durs[ramps] / durs.sum())])
-        jerks[i] += miss / durs[i]
+    durs, jerks = _at_least_three(durs, jerks)
+    # Ruckig's phase durations are exact to about 1e-12 s and its positions to about 1e-8
+    # absolutely, so the pieces integrated exactly from the start state end off the target
+    # state: by J x 1e-12 in acceleration (a stiff jerk limit, J / A of 1e5 and more, showed
+    # jumps of 1e-7 A), and in position by up to Ruckig's precision. The miss in position,
+    # velocity and acceleration is taken up by the smallest change of the phases' jerks that
+    # removes it (ALGORITHM.md, "C2 connections end exactly"): every piece stays a cubic,
+    # position, velocity and acceleration stay continuous inside the connection, and it ends
+    # on the target state to rounding. (A linear correction of the position miss jumped the
+    # velocity by miss / T at both ends: 1.7e-7 V on a 6 ms connection.)
+    for _ in range(4):
+        cfs, end = _integrate(durs, jerks, pa, va, aa)
+        miss = np.array([pb - end[0], vb - end[1], ab - end[2]])
+        if not _beyond_rounding(miss, end, durs, jerks, pb, vb, ab):
+            break
+        dj = _jerk_change(durs, jerks, J, miss)
+        if dj is None and len(durs) <= P_MAX - 2:
+            # fewer than three phases with room below the jerk limit (a profile at the limit
+            # but for one coasting phase): that phase, split in three, takes the change
+            durs, jerks = _split_roomiest(durs, jerks, J)
+            dj = _jerk_change(durs, jerks, J, miss)
+        if dj is None:
+            dj = _jerk_change(durs, jerks, J, miss, limit=False)
+        if dj is None:
+            break  # degenerate phases: the verifier judges what is left
+        jerks = jerks + dj
+    return durs, cfs, total
+
+
+def _split_roomiest(durs, jerks, J):
+    """The phase with the most room below the jerk limit (the longest of those) split in
+    three equal pieces of the same jerk."""
+    room = np.abs(jerks) < J * (1.0 - 1e-6)
+    i = int(np.argmax(np.where(room, durs, -1.0))) if room.any() else int(np.argmax(durs))
+    t = durs[i]
+    parts = [t / 3.0, t / 3.0, t - 2.0 * (t / 3.0)]
+    return (np.concatenate([durs[:i], parts, durs[i + 1:]]),
+            np.concatenate([jerks[:i], [jerks[i]] * 3, jerks[i + 1:]]))
+
+
+def _at_least_three(durs, jerks):
+    """The same phases with the longest split so that there are at least three (three jerks
+    are what the end state's three components need)."""
+    while len(durs) < 3:
+        i = int(np.argmax(durs))
+        t = durs[i]
+        durs = np.concatenate([durs[:i], [t / 2.0, t - t / 2.0], durs[i + 1:]])
+        jerks = np.concatenate([jerks[:i], [jerks[i], jerks[i]], jerks[i + 1:]])
+    return durs, jerks
+
+
+def _integrate(durs, jerks, pa, va, aa):
+    """Pieces (P, 4) integrated exactly from the start state, and the end state."""
     cfs = np.empty((len(durs), 4))
     p, v, a = pa, va, aa
     for k, (t, j) in enumerate(zip(durs, jerks)):
         cfs[k] = (p, v, a / 2.0, j / 6.0)
         p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
-    # What is left of the position miss: a linear correction in time puts the end exactly on
-    # the target (it adds delta/T to the velocity, a few 1e-10, and leaves acceleration and
-    # jerk unchanged).
-    delta = pb - p
-    if abs(delta) <= 4.0 * np.spacing(max(abs(pa), abs(pb))):
-        delta = 0.0  # the positions' own rounding: spread over a short connection it would jump the velocity
-    starts = np.concatenate([[0.0], np.cumsum(durs)[:-1]])
-    cfs[:, 0] += delta * starts / total
-    cfs[:, 1] += delta / total
-    return durs, cfs, total
+    return cfs, (p, v, a)
+
+
+def _beyond_rounding(miss, end, durs, jerks, pb, vb, ab) -> bool:
+    """Whether the end misses the target state by more than the rounding of the sums."""
+    eps = 8.0 * np.finfo(float).eps
+    T = float(durs.sum())
+    jmax = float(np.max(np.abs(jerks))) if len(jerks) else 0.0
+    scale_a = max(abs(end[2]), abs(ab), jmax * T)
+    scale_v = max(abs(end[1]), abs(vb), scale_a * T)
+    scale_p = max(abs(end[0]), abs(pb), scale_v * T)
+    return bool(abs(miss[0]) > eps * scale_p or abs(miss[1]) > eps * scale_v or abs(miss[2]) > eps * scale_a)
+
+
+def _jerk_change(durs, jerks, J, miss, limit=True):
+    """The change of the phases' jerks, of least weighted norm, that moves the end state by
+    miss = (dp, dv, da) and pushes no phase past the jerk limit; None when the phases left
+    below the limit cannot (with limit=False: the change ignoring the limit).
+
+    A jerk change dj on phase i (duration t, r = T - s - t after it) moves the end
+    acceleration by dj t, the velocity by dj t (t / 2 + r) and the position by
+    dj t (t^2 / 6 + t r / 2 + r^2 / 2): three linear equations. Rows are scaled by T^-3,
+    T^-2, T^-1 so that the system is dimensionless. The weight of a phase is its share of
+    the duration (a long phase needs a smaller change for the same effect) times its room
+    below the limit; a phase the solution pushes past the limit keeps its jerk and the rest
+    are solved again (an active set)."""
+    T = float(durs.sum())
+    t = durs / T
+    r = np.maximum(1.0 - np.cumsum(t), 0.0)
+    M = np.vstack([t * (t * t / 6.0 + t * r / 2.0 + r * r / 2.0), t * (t / 2.0 + r), t])
+    rhs = np.array([miss[0] / T ** 3, miss[1] / T ** 2, miss[2] / T])
+    room = np.clip(1.0 - np.abs(jerks) / J, 0.0, 1.0) + 1e-3
+    free = np.ones(len(t), bool)
+    while True:
+        w = np.sqrt(t * room * free)
+        y, _, rank, _ = np.linalg.lstsq(M * w, rhs, rcond=None)
+        dj = y * w
+        if rank < 3:
+            return None
+        if not limit:
+            return dj
+        after = np.abs(jerks + dj)
+        over = free & (after > J) & (after > np.abs(jerks))
+        if not over.any():
+            return dj
+        free &= ~over
 
 
 # ---- the stretches of a plan with these connections (section III.4) -------------------------

@@ -229,17 +229,32 @@ def _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, ptol, via, re
             lo, hi, Kij, s = loA[i, j], hiB[i, j], Kf[i, j], Ks[i, j]
             moving = Kij > 0.0
             if moving:
-                rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
+                # Both cubics meet at knot 3k+1, cB[0]. The kept part of the first cubic is
+                # taken from that end (a pair's via-point, k > 0), so that it ends on cB[0]
+                # to the rounding of its own length: evaluated from its far origin over a
+                # long layout interval (1.6e5 s next to 5e-5 s) a cubic's terms of 1e6
+                # cancel to 1e-9 of the value, and the pair's start missed its via-point by
+                # that much. The first pair keeps its start (its via-point) and the second
+                # cubic starts where the first ends.
+                if k > 0:
+                    ve, ae, j3, u = _velocity(cA, hA), _acceleration(cA, hA), cA[3], lo - hA
+                    rb = (cB[0] + u * (ve + u * (0.5 * ae + u * j3)), ve + u * (ae + 3.0 * u * j3),
+                          0.5 * ae + 3.0 * u * j3, j3)
+                    b0 = cB[0]
+                else:
+                    rb = (_value(cA, lo), _velocity(cA, lo), 0.5 * _acceleration(cA, lo), cA[3])
+                    b0 = _value(cA, hA)
+                rB = (b0, cB[1], cB[2], cB[3])
                 for q in range(4):
                     kA[i, j, q] = rb[q] / powers[i, j, q]
-                    kB[i, j, q] = cB[q] / powers[i, j, q]
+                    kB[i, j, q] = rB[q] / powers[i, j, q]
                 dA[i, j] = Kij * (hA - lo)
                 dB[i, j] = Kij * hi
-                p_start[i, j], p_end[i, j] = _value(cA, lo), _value(cB, hi)
-                v_start[i, j] = _velocity(cA, lo) / s
+                p_start[i, j], p_end[i, j] = rb[0], _value(rB, hi)
+                v_start[i, j] = rb[1] / s
                 v_end[i, j] = _velocity(cB, hi) / s
-                amin, amax = position_range_scalar(cA[0], cA[1], cA[2], cA[3], lo, hA)
-                bmin, bmax = position_range_scalar(cB[0], cB[1], cB[2], cB[3], 0.0, hi)
+                amin, amax = position_range_scalar(rb[0], rb[1], rb[2], rb[3], 0.0, hA - lo)
+                bmin, bmax = position_range_scalar(rB[0], rB[1], rB[2], rB[3], 0.0, hi)
                 pmin[i, j], pmax[i, j] = min(amin, bmin), max(amax, bmax)
             else:  # at rest on the via-point: knot 0 (first pair), m-1 (last) or 3k+1
                 p = cA[0] if k == 0 else (_value(cB, h[3 * k + 1]) if k == n - 1 else cB[0])

@@ -268,14 +268,8 @@ def test_c2_stretch_of_hours(mode, seconds):
 
 
 # Found at the end of a session and not fixed yet: each a planner bug, strict (the test fails
-# the day it passes, so the mark comes off with the fix).
-OPEN = {
-    "c1_last_ramp_rounds_away": "C1: a connection whose last ramp rounds to 5.7e-14 s ends 1.13e-9 of the range "
-                                "short of the next pair",
-    "c2_tiny_next_to_large_velocity_jump": "C2: Ruckig misses a connection's target by 6.6e-7 rad (a 1100 rad move "
-                                           "from a pair 5e-9 from the last via-point) and the linear correction of "
-                                           "the miss jumps the velocity by 6e-7 V",
-}
+# the day it passes, so the mark comes off with the fix). Empty: every class found is fixed.
+OPEN: dict[str, str] = {}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason=OPEN[n])) if n in OPEN
@@ -354,7 +348,6 @@ SETTINGS = dict(deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much])
 
 
-@pytest.mark.slow  # its first examples include the open c1_last_ramp_rounds_away (pinned above, strict xfail)
 @settings(max_examples=15, **SETTINGS)
 @given(case=sg.cases(max_n=8, max_N=4))
 def test_drawn_problem(case):
