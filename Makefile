@@ -1,6 +1,6 @@
 # Two commands for a fresh clone:
 #   make run    creates .venv, installs, serves the API, the page and the viewer (PUMA 600 example)
-#   make test   creates .venv, installs, installs Debian's chromium if missing, runs the whole suite
+#   make test   creates .venv, installs, installs Debian's chromium and redis-server if missing, runs the whole suite
 # Settings of the service come from OCQS_* environment variables (see README.md, "Limits").
 PYTHON      ?= python3
 VENV        := .venv
@@ -9,9 +9,10 @@ EXTRAS      := test,bench,refine
 # Rebuilt whenever pyproject.toml (or this file) is newer than it: the install re-runs then.
 STAMP       := $(VENV)/.installed
 CHROMIUM    := /usr/bin/chromium
+REDIS       := /usr/bin/redis-server
 PYTEST_ARGS ?=
 
-.PHONY: run test lint venv chromium clean
+.PHONY: run test lint venv chromium redis clean
 
 $(STAMP): pyproject.toml Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -39,13 +40,27 @@ chromium:
 	  exit 1; \
 	fi
 
+# The Redis store's tests start Debian's redis-server on a free port (never a mock of it).
+redis:
+	@if [ -x $(REDIS) ]; then exit 0; fi; \
+	if [ "$$(id -u)" -eq 0 ]; then \
+	  echo "make test: installing Debian's redis-server (the Redis store's tests start $(REDIS))"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  apt-get update -q && apt-get install -y -q redis-server; \
+	else \
+	  echo "make test: the Redis store's tests need Debian's redis-server at $(REDIS), and it is missing."; \
+	  echo "           Install it once as root, then run make test again:"; \
+	  echo "               sudo apt-get update && sudo apt-get install -y redis-server"; \
+	  exit 1; \
+	fi
+
 # The architecture's contracts (import-linter, pyproject.toml) and the linter (ruff).
 lint: $(STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/ruff check .
 
 # pytest exits 5 when it collected no test: that is a failure here, never a silent pass.
-test: $(STAMP) chromium lint
+test: $(STAMP) chromium redis lint
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5): failing"; fi; \
 	exit $$rc

@@ -6,7 +6,8 @@ comma-separated list (or a JSON list).
 
 The plans are kept in ``OCQS_STORE_URL`` (default ``sqlite:///plans.sqlite3``, a file under
 ``OCQS_DATA_DIR``, itself by default the user's data directory: ``$XDG_DATA_HOME/ocqs``, else
-``~/.local/share/ocqs``; ``%LOCALAPPDATA%\\ocqs`` on Windows).
+``~/.local/share/ocqs``; ``%LOCALAPPDATA%\\ocqs`` on Windows), or in Redis
+(``redis://HOST:PORT/DB``, shared by replicas, plans expiring after ``OCQS_STORE_TTL`` seconds).
 """
 
 from __future__ import annotations
@@ -67,7 +68,10 @@ class Settings(BaseSettings):
     plan_max_age: float = Field(7 * 24 * 3600.0, gt=0, description="seconds a plan is kept at most")
     store_url: str = Field("sqlite:///plans.sqlite3",
                            description="where plans are kept: sqlite:///FILE (FILE under data_dir; "
-                                       "sqlite:////absolute/path) or memory:// (this process only)")
+                                       "sqlite:////absolute/path), redis://HOST:PORT/DB (shared by replicas) "
+                                       "or memory:// (this process only)")
+    store_ttl: float | None = Field(None, gt=0, description="seconds a plan lives in a redis:// store before Redis "
+                                                            "expires it (default: plan_max_age)")
     data_dir: Path = Field(default_factory=default_data_dir,
                            description="folder of the SQLite store (default: the user's data directory)")
     api_keys: Annotated[list[str], NoDecode] = Field(default_factory=list, repr=False,

@@ -49,6 +49,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
                                       settings.max_queued_plans, settings.queue_timeout)
         app.state.store = await asyncio.to_thread(open_store, settings)
+        app.state.robots = await asyncio.to_thread(open_registry, settings)
+        add_resolver(app.state.robots.resolve)
         log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
                  settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
                  _store_where(settings), f"{len(settings.api_keys)} API keys" if settings.api_keys else "no API key")
@@ -67,6 +69,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if app.state.viewer is not None:
                 await asyncio.to_thread(app.state.viewer.close)
             app.state.store.close()
+            remove_resolver(app.state.robots.resolve)
+            app.state.robots.close()
 
     app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
@@ -88,10 +92,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
 
 def _store_where(settings: Settings) -> str:
-    from .services.store import sqlite_path
+    from .services.store import redact_url, sqlite_path
 
     url = settings.store_url
-    return str(sqlite_path(url, settings.data_dir)) if url.startswith("sqlite:") else url
+    if url.startswith("sqlite:"):
+        return str(sqlite_path(url, settings.data_dir))
+    return redact_url(url)
 
 
 def _warm_up() -> None:

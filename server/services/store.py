@@ -1,15 +1,17 @@
 """The plan store behind ``GET /plans`` and ``GET /plans/{id}`` (the viewer and the page read it).
 
-One interface, :class:`PlanStore`, two backends chosen by ``OCQS_STORE_URL``
+One interface, :class:`PlanStore`, three backends chosen by ``OCQS_STORE_URL``
 (:func:`open_store`):
 
 - ``memory://``: the plans of this process, gone when it stops (tests);
 - ``sqlite:///PATH`` (the default, ``sqlite:///plans.sqlite3``): one SQLite file, a relative
   ``PATH`` under ``OCQS_DATA_DIR`` (``sqlite:////abs/path`` for an absolute one). WAL mode, so a
   process killed mid-write leaves a database that opens with every committed plan, and several
-  processes on one machine may share the file.
+  processes on one machine may share the file;
+- ``redis://HOST:PORT/DB`` (``rediss://`` with TLS): one Redis database shared by every replica,
+  plans expiring after ``OCQS_STORE_TTL`` seconds (:mod:`server.services.redis_store`).
 
-Both are bounded the same way: at most ``capacity`` plans (``OCQS_STORED_PLANS``), at most
+All are bounded the same way: at most ``capacity`` plans (``OCQS_STORED_PLANS``), at most
 ``max_bytes`` of JSON (``OCQS_STORED_PLANS_BYTES``), none older than ``max_age`` seconds
 (``OCQS_PLAN_MAX_AGE``); the oldest go first, and a plan larger than the whole byte bound is
 not kept at all (it is still returned to the client that asked for it).
@@ -29,6 +31,7 @@ from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import urlsplit
 
 from ..schemas import PlanSummary
 
@@ -45,6 +48,10 @@ class StoredPlan:
 
 class StoreConfigError(ValueError):
     """``OCQS_STORE_URL`` names a store this build cannot open."""
+
+
+class StoreUnavailable(RuntimeError):
+    """The store is configured but cannot answer now (its server is down): HTTP 503."""
 
 
 _ANY = object()  # owner filter: every plan, whoever made it
@@ -284,15 +291,24 @@ def sqlite_path(url: str, data_dir: Path) -> Path:
     return path if path.is_absolute() else Path(data_dir).expanduser() / path
 
 
+def redact_url(url: str) -> str:
+    """``url`` with its password, if any, replaced by ``***`` (for logs and messages)."""
+    parts = urlsplit(url)
+    if not parts.password:
+        return url
+    netloc = f"{parts.username or ''}:***@{parts.hostname}" + (f":{parts.port}" if parts.port else "")
+    return parts._replace(netloc=netloc).geturl()
+
+
 def check_store_url(url: str) -> str:
     """``url`` if this build can open it; StoreConfigError saying why not."""
     if url == "memory://" or (url.startswith("sqlite:///") and len(url) > len("sqlite:///")):
         return url
-    if url.startswith(("redis://", "rediss://")):
-        raise StoreConfigError(f"OCQS_STORE_URL={url!r}: the redis store is not built yet; "
-                               "use sqlite:///FILE (the default) or memory://")
+    if url.startswith(("redis://", "rediss://")) and len(url.split("://", 1)[1].strip("/")) > 0:
+        return url
     raise StoreConfigError(f"OCQS_STORE_URL={url!r}: not a store this service knows; "
-                           "use sqlite:///FILE (under OCQS_DATA_DIR), sqlite:////absolute/path or memory://")
+                           "use sqlite:///FILE (under OCQS_DATA_DIR), sqlite:////absolute/path, "
+                           "redis://HOST:PORT/DB or memory://")
 
 
 def open_store(settings: Settings) -> PlanStore:
@@ -301,8 +317,13 @@ def open_store(settings: Settings) -> PlanStore:
     bounds = (settings.stored_plans, settings.stored_plans_bytes, settings.plan_max_age)
     if url == "memory://":
         return MemoryPlanStore(*bounds)
+    if url.startswith(("redis://", "rediss://")):
+        from .redis_store import RedisPlanStore
+
+        ttl = settings.store_ttl if settings.store_ttl is not None else settings.plan_max_age
+        return RedisPlanStore(url, settings.stored_plans, settings.stored_plans_bytes, ttl)
     return SQLitePlanStore(sqlite_path(url, settings.data_dir), *bounds)
 
 
-__all__ = ["MemoryPlanStore", "OwnedPlans", "PlanStore", "SQLitePlanStore", "StoreConfigError", "StoredPlan",
-           "check_store_url", "open_store", "sqlite_path"]
+__all__ = ["MemoryPlanStore", "OwnedPlans", "PlanStore", "SQLitePlanStore", "StoreConfigError", "StoreUnavailable", "StoredPlan",
+           "check_store_url", "open_store", "redact_url", "sqlite_path"]

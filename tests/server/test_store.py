@@ -8,7 +8,8 @@ folder, the real app in-process, and once the real ``python -m server serve`` pr
 - a writer process killed with SIGKILL in the middle of its writes leaves a database that
   opens, passes SQLite's integrity check and answers every plan it committed (WAL);
 - concurrent puts from many threads lose nothing and break nothing;
-- the settings: sqlite under OCQS_DATA_DIR by default, memory://, and redis:// refused clearly.
+- the settings: sqlite under OCQS_DATA_DIR by default, memory://, and a URL no backend takes refused
+  clearly (the redis:// store has its own tests, tests/server/test_redis_store.py).
 """
 
 from __future__ import annotations
@@ -323,11 +324,11 @@ def test_plan_max_age_comes_from_the_environment(monkeypatch):
     assert Settings(plan_max_age=7 * 24 * 3600).plan_max_age == 604800
 
 
-@pytest.mark.parametrize("url", ["redis://localhost:6379/0", "postgres://x", "sqlite:///"])
+@pytest.mark.parametrize("url", ["redis://", "postgres://x", "sqlite:///"])
 def test_a_store_url_this_build_cannot_open_is_a_clear_error(url, monkeypatch, capsys):
     with pytest.raises(ValidationError) as err:
         Settings(store_url=url)
-    assert ("not built yet" if url.startswith("redis") else "sqlite:///FILE") in str(err.value)
+    assert "redis://HOST:PORT/DB" in str(err.value) and "sqlite:///FILE" in str(err.value)
     from server import serve
 
     monkeypatch.setenv("OCQS_STORE_URL", url)
