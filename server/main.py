@@ -49,8 +49,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
                                       settings.max_queued_plans, settings.queue_timeout)
         app.state.store = await asyncio.to_thread(open_store, settings)
-        app.state.robots = await asyncio.to_thread(open_registry, settings)
-        add_resolver(app.state.robots.resolve)
         log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
                  settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
                  _store_where(settings), f"{len(settings.api_keys)} API keys" if settings.api_keys else "no API key")
@@ -69,8 +67,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if app.state.viewer is not None:
                 await asyncio.to_thread(app.state.viewer.close)
             app.state.store.close()
-            remove_resolver(app.state.robots.resolve)
-            app.state.robots.close()
 
     app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings
