@@ -244,7 +244,7 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     for _ in range(4):
         cfs, end = _integrate(durs, jerks, pa, va, aa)
         miss = np.array([pb - end[0], vb - end[1], ab - end[2]])
-        if not _beyond_rounding(miss, end, durs, jerks, pb, vb, ab):
+        if not _beyond_rounding(miss, cfs, durs, jerks):
             break
         dj = _jerk_change(durs, jerks, J, miss)
         if dj is None and len(durs) <= P_MAX - 2:
@@ -292,14 +292,16 @@ def _integrate(durs, jerks, pa, va, aa):
     return cfs, (p, v, a)
 
 
-def _beyond_rounding(miss, end, durs, jerks, pb, vb, ab) -> bool:
-    """Whether the end misses the target state by more than the rounding of the sums."""
+def _beyond_rounding(miss, cfs, durs, jerks) -> bool:
+    """Whether the end misses the target state by more than the rounding of the sums: a few
+    eps of the terms the pieces add up (|v| t, |a| t^2 / 2, |j| t^3 / 6 for the position, and
+    so on) and of the largest state."""
     eps = 8.0 * np.finfo(float).eps
-    T = float(durs.sum())
-    jmax = float(np.max(np.abs(jerks))) if len(jerks) else 0.0
-    scale_a = max(abs(end[2]), abs(ab), jmax * T)
-    scale_v = max(abs(end[1]), abs(vb), scale_a * T)
-    scale_p = max(abs(end[0]), abs(pb), scale_v * T)
+    p, v, a = np.abs(cfs[:, 0]), np.abs(cfs[:, 1]), np.abs(2.0 * cfs[:, 2])
+    j, t = np.abs(jerks), durs
+    scale_a = a.max() + float(np.sum(j * t))
+    scale_v = v.max() + float(np.sum(a * t + j * t * t / 2.0))
+    scale_p = p.max() + float(np.sum(v * t + a * t * t / 2.0 + j * t ** 3 / 6.0))
     return bool(abs(miss[0]) > eps * scale_p or abs(miss[1]) > eps * scale_v or abs(miss[2]) > eps * scale_a)
 
 

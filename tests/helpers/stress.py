@@ -97,7 +97,9 @@ class Case:
         if not (self.robot_ranges or (self.robot is None and self.unbounded)):
             lim["position"] = {"lower": (np.maximum(self.lower, -HUGE) * f).tolist(),
                                "upper": (np.minimum(self.upper, HUGE) * f).tolist()}
-        return {"robot": self.robot, "units": units, "via_points": (self.via * f).tolist(), "limits": lim,
+        # a request may tighten a robot's bounds, never widen them: bounds of its own go without a robot
+        robot = self.robot if self.robot_ranges or "position" not in lim else None
+        return {"robot": robot, "units": units, "via_points": (self.via * f).tolist(), "limits": lim,
                 "mode": self.mode, "continuity": self.continuity, "refine": self.refine,
                 "search": {"enabled": self.search}, "dynamics": False, "sample_rate": 0}
 
