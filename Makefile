@@ -5,7 +5,7 @@
 PYTHON      ?= python3
 VENV        := .venv
 BIN         := $(VENV)/bin
-EXTRAS      := test,bench,refine
+EXTRAS      := test,bench,refine,ray
 # Rebuilt whenever pyproject.toml (or this file) is newer than it: the install re-runs then.
 STAMP       := $(VENV)/.installed
 CHROMIUM    := /usr/bin/chromium

@@ -1,8 +1,9 @@
-"""The application's command line: ``ocqs plan|serve|view``.
+"""The application's command line: ``ocqs plan|serve|view|batch``.
 
 ``ocqs plan REQUEST.json`` is the library's ``python -m planner plan`` (``--format
 json|csv|ros2``) with ``--html OUT.html`` (the animation as one offline HTML file); ``ocqs
-serve`` runs the HTTP service; ``ocqs view PLAN.json`` shows a saved plan in the 3D viewer. The viewer is imported inside its
+serve`` runs the HTTP service; ``ocqs view PLAN.json`` shows a saved plan in the 3D viewer; ``ocqs batch REQUESTS.jsonl -o
+RESULTS.jsonl`` plans one request per line (:mod:`server.batch`). The viewer is imported inside its
 subcommands only.
 """
 
@@ -92,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
     vw.add_argument("--port", type=int, default=8080, help="port (default 8080; the next free one if busy)")
     vw.set_defaults(func=cmd_view)
+    from .batch import add_batch_arguments, cmd_batch
+
+    bt = sub.add_parser("batch", help="plan one request per line of a JSON Lines file, in order, one result per line")
+    add_batch_arguments(bt)
+    bt.set_defaults(func=cmd_batch)
     return p
 
 
