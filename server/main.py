@@ -14,7 +14,7 @@ from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
 from pydantic import ValidationError
 
-from planner.robots import get_robot, robot_names
+from planner.robots import add_resolver, get_robot, remove_resolver, robot_names
 from planner.wire import PUMA_EXAMPLE
 
 from . import __version__, errors
@@ -22,7 +22,9 @@ from .config import Settings
 from .middleware import BodySizeLimit, ErrorGuard, RequireApiKey
 from .routers import health, page, plan, plans, robots
 from .services.auth import ApiKeys, exposure_problems
+from .services.follow import StoreFollower
 from .services.planning import PlanningPool
+from .services.robots import open_registry
 from .services.store import StoreConfigError, open_store
 from .services.viewer import plan_the_example, start_viewer
 
@@ -49,10 +51,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
                                       settings.max_queued_plans, settings.queue_timeout)
         app.state.store = await asyncio.to_thread(open_store, settings)
+        app.state.robots = await asyncio.to_thread(open_registry, settings)
+        add_resolver(app.state.robots.resolve)
         log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
                  settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
                  _store_where(settings), f"{len(settings.api_keys)} API keys" if settings.api_keys else "no API key")
         app.state.viewer = start_viewer(settings) if settings.viewer else None
+        app.state.follower = None
+        if app.state.viewer is not None and settings.viewer_follow:  # other replicas' plans too
+            app.state.follower = StoreFollower(app.state.store, app.state.viewer, settings.viewer_follow_interval,
+                                               max(1, settings.stored_plans))
         example = None
         if app.state.viewer is not None and settings.viewer_example:
             example = asyncio.create_task(plan_the_example(app))
@@ -64,9 +72,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if example is not None:
                 example.cancel()
             app.state.pool.shutdown()
+            if app.state.follower is not None:
+                await asyncio.to_thread(app.state.follower.close)
             if app.state.viewer is not None:
                 await asyncio.to_thread(app.state.viewer.close)
             app.state.store.close()
+            remove_resolver(app.state.robots.resolve)
+            app.state.robots.close()
 
     app = FastAPI(title="ocqs", version=__version__, description=DESCRIPTION, lifespan=lifespan)
     app.state.settings = settings

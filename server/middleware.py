@@ -9,6 +9,7 @@ from starlette.responses import JSONResponse
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from .services.auth import OWNER_SCOPE_KEY, ApiKeys, bearer_token, is_public
+from .services.robots import CURRENT_OWNER
 
 log = logging.getLogger("ocqs.server")
 
@@ -41,7 +42,13 @@ class RequireApiKey:
             await JSONResponse({"detail": "this API key is not accepted by the service"}, 403,
                                headers={"WWW-Authenticate": 'Bearer error="invalid_token"'})(scope, receive, send)
             return
-        await self.app({**scope, OWNER_SCOPE_KEY: owner}, receive, send)
+        # The key id for the store (in the scope) and for the robot registry's resolver,
+        # which the planner asks while it validates the request (a context variable).
+        reset = CURRENT_OWNER.set(owner)
+        try:
+            await self.app({**scope, OWNER_SCOPE_KEY: owner}, receive, send)
+        finally:
+            CURRENT_OWNER.reset(reset)
 
 
 class BodySizeLimit:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from pydantic import BaseModel, Field
+from pydantic import BaseModel, ConfigDict, Field
 
 from planner.wire import PlanResponse
 
@@ -25,11 +25,32 @@ class RobotOut(BaseModel):
     description: str
     n_joints: int
     joint_names: list[str]
-    lower_rad: list[float] = Field(description="position lower bounds (rad)")
-    upper_rad: list[float] = Field(description="position upper bounds (rad)")
-    lower_deg: list[float] = Field(description="position lower bounds (deg)")
-    upper_deg: list[float] = Field(description="position upper bounds (deg)")
-    effort: list[float] = Field(description="torque limits (N m)")
+    joint_kinds: list[Literal["revolute", "continuous", "prismatic"]] = Field(
+        description="per joint; a prismatic joint's positions are in m (never converted to degrees)")
+    lower_rad: list[float | None] = Field(description="position lower bounds (rad; m for a prismatic joint); "
+                                                      "null: none (a continuous joint)")
+    upper_rad: list[float | None] = Field(description="position upper bounds (rad; m for a prismatic joint)")
+    lower_deg: list[float | None] = Field(description="position lower bounds (deg; m for a prismatic joint)")
+    upper_deg: list[float | None] = Field(description="position upper bounds (deg; m for a prismatic joint)")
+    effort: list[float | None] = Field(description="torque limits (N m; N for a prismatic joint); null: none given")
+    velocity: list[float | None] = Field(description="the robot's velocity limits (rad/s or m/s); null: the request "
+                                                     "must give it")
+    acceleration: list[float | None] = Field(description="the robot's acceleration limits (rad/s^2 or m/s^2)")
+    jerk: list[float | None] = Field(description="the robot's jerk limits (rad/s^3 or m/s^3)")
+    has_dynamics: bool = Field(description="inertial data: torques can be checked")
+    builtin: bool = Field(description="built in (cannot be removed)")
+
+
+class RobotIn(BaseModel):
+    """``POST /robots``: a robot by its URDF, registered under a name for the caller's key."""
+
+    model_config = ConfigDict(extra="forbid")
+    name: str = Field(..., max_length=64, description="letters, digits, '_', '.', '-'; starting with a letter")
+    urdf: str = Field(..., description="the URDF's XML text (no DTD, no entities)")
+    joints: list[str] | None = Field(None, description="the planned joints in the chain's order (default: every "
+                                                       "non-fixed, non-mimic joint)")
+    joint_limits: dict | None = Field(None, description="MoveIt's joint_limits.yaml as JSON")
+    description: str | None = Field(None, max_length=500)
 
 
 class Health(BaseModel):

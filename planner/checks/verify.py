@@ -96,13 +96,23 @@ class Verification:
     position_range: list[tuple[float, float]] = Field(default_factory=list,
                                                       description="per joint, the exact [min, max] of its position")
 
-    def in_units(self, f: float) -> Verification:
+    def in_units(self, f) -> Verification:
         """The same verdict with its positions (and their derivatives) multiplied by f (1/f:
-        radians to the request's units)."""
-        return replace(self, max_via_error=self.max_via_error * f, max_position_jump=self.max_position_jump * f,
-                       max_velocity_jump=self.max_velocity_jump * f,
-                       max_acceleration_jump=[x * f for x in self.max_acceleration_jump],
-                       position_range=[(lo * f, hi * f) for lo, hi in self.position_range])
+        radians to the request's units), one factor for all joints or one per joint. The
+        per-joint fields take their joint's factor; the largest jump and via-point error over
+        all joints take the common factor, and stay in SI units (rad, m) when the factors
+        differ (a prismatic joint in a request in degrees)."""
+        fj = np.broadcast_to(np.asarray(f, float), (len(self.position_range),)) if self.position_range else None
+        if fj is None:
+            common = float(np.asarray(f, float).flat[0])
+        else:
+            common = float(fj[0]) if np.all(fj == fj[0]) else 1.0
+        per = fj if fj is not None else np.full(len(self.max_acceleration_jump), common)
+        return replace(self, max_via_error=self.max_via_error * common,
+                       max_position_jump=self.max_position_jump * common,
+                       max_velocity_jump=self.max_velocity_jump * common,
+                       max_acceleration_jump=[float(x * k) for x, k in zip(self.max_acceleration_jump, per)],
+                       position_range=[(float(lo * k), float(hi * k)) for (lo, hi), k in zip(self.position_range, per)])
 
 
 def _ulp(x) -> float:

@@ -81,7 +81,7 @@ WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.mu_o
 
 
 @lru_cache(maxsize=8)
-def _torque_model(robot: str, payload: bool):
+def _torque_model(robot: str, payload):
     """The robot's RNEA as a casadi Function (planner.dynamics.symbolic), once per model."""
     from ..dynamics.symbolic import rnea_function  # casadi: the optional extra
     from ..robots import load_model
@@ -485,7 +485,7 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
     if dyn is not None and problem.mode == "constrained" and problem.robot is not None:
         # the torque inside the program: the arm can fold while a joint accelerates
-        kw.update(torque=(problem.robot, bool(problem.payload)), torque_limit=np.asarray(lim.torque, float))
+        kw.update(torque=(problem.robot, problem.payload), torque_limit=np.asarray(lim.torque, float))
     try:
         sol = solve(*args, start=start, **kw)
         for _ in range(2):  # bulged past a position bound between nodes: pull the bounds in

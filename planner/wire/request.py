@@ -13,11 +13,13 @@ import math
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, Strict, ValidationInfo, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, Strict, ValidationInfo, field_validator, model_validator
 
 from ..errors import InvalidProblem
 from ..problem import Limits, Problem, SearchOptions
-from ..robots import get_robot, robot_names
+from ..robots import RobotInfo, get_robot, robot_from_urdf
+from ..robots.model import Payload
+from ..robots.urdf import MAX_URDF_CHARS
 from .examples import PUMA_EXAMPLE
 
 Finite = Annotated[float, Strict(), Field(allow_inf_nan=False)]
@@ -37,12 +39,44 @@ class PositionLimits(BaseModel):
 
 
 class LimitsModel(BaseModel):
+    """Per joint, in the request's units (a prismatic joint in m whatever ``units``). A limit
+    left out is the robot's (its URDF, its ``joint_limits``); one given may tighten the
+    robot's, never loosen it."""
+
     model_config = ConfigDict(extra="forbid")
     position: PositionLimits | None = None
-    velocity: list[Positive]
-    acceleration: list[Positive]
-    jerk: list[Positive]
+    velocity: list[Positive] | None = None
+    acceleration: list[Positive] | None = None
+    jerk: list[Positive] | None = None
     torque: list[Positive] | None = None
+
+
+class UrdfRobotModel(BaseModel):
+    """A robot given by its URDF (the text itself) and, optionally, MoveIt's joint limits."""
+
+    model_config = ConfigDict(extra="forbid")
+    urdf: str = Field(..., max_length=MAX_URDF_CHARS, description="the URDF's XML text (no DTD, no entities)")
+    name: str | None = Field(None, max_length=128, description="a name to show (default: the URDF's robot name)")
+    joints: list[Annotated[str, Field(max_length=256)]] | None = Field(
+        None, description="the planned joints in the chain's order (default: every non-fixed, non-mimic joint)")
+    joint_limits: dict | None = Field(None, description="MoveIt's joint_limits.yaml as JSON: per joint "
+                                      "has_/max_velocity, has_/max_acceleration, has_/max_jerk, "
+                                      "has_position_limits, min_/max_position (SI units)")
+
+
+class PayloadModel(BaseModel):
+    """A rigid payload fixed to a frame of the robot (default: its flange)."""
+
+    model_config = ConfigDict(extra="forbid")
+    mass: Annotated[float, Strict(), Field(ge=0, le=1e4, allow_inf_nan=False)] = Field(..., description="kg")
+    com: Annotated[list[Finite], Field(min_length=3, max_length=3)] = Field(
+        [0.0, 0.0, 0.0], description="centre of mass in the frame (m)")
+    inertia: Annotated[list[Finite], Field(min_length=6, max_length=6)] = Field(
+        [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], description="about the centre of mass: ixx, iyy, izz, ixy, ixz, iyz (kg m^2)")
+    frame: str | None = Field(None, max_length=256, description="the frame it is fixed to (default: the flange)")
+
+    def payload(self) -> Payload:
+        return Payload(float(self.mass), tuple(self.com), tuple(self.inertia), self.frame)
 
 
 class SearchModel(BaseModel):
@@ -97,8 +131,10 @@ class PlanRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [PUMA_EXAMPLE]})
 
-    robot: str | None = Field("puma600", description="a name from GET /robots, or null: no robot (any number of "
-                                                      "joints, kinematic only, no position bounds unless given)")
+    robot: str | UrdfRobotModel | None = Field(
+        "puma600", description="a name from GET /robots; or {urdf, joints, joint_limits}: a robot given by its URDF; "
+                               "or null: no robot (any number of joints, kinematic only, no position bounds unless "
+                               "given)")
     units: Literal["rad", "deg"] = "rad"
     via_points: list[list[Finite]] = Field(..., max_length=MAX_VIA_POINTS)
     intervals: list[Positive] | None = None
@@ -110,7 +146,8 @@ class PlanRequest(BaseModel):
     search: SearchModel = Field(default_factory=SearchModel)
     dynamics: Flag | None = Field(None, description="torque check and dynamic scaling with the robot's model "
                                                      "(section III.7); default: on with a robot, off without")
-    payload: Flag = Field(False, description="use the report's '6 (loaded)' link data (PUMA 600)")
+    payload: Flag | PayloadModel = Field(False, description="true: the report's '6 (loaded)' link data (PUMA 600); "
+                                                             "or {mass, com, inertia, frame}: a payload on any robot")
     sample_rate: Annotated[float, Strict(), Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
     scaling: ScalingModel = Field(default_factory=ScalingModel, description="MoveIt's velocity, acceleration "
                                   "and jerk scaling factors, each in (0, 1]: the planner gets the limits times them; "
@@ -122,12 +159,16 @@ class PlanRequest(BaseModel):
                                "with its exact state (constrained mode only)")
     header: HeaderModel = Field(default_factory=HeaderModel, description="joint_trajectory's header (stamp 0 and "
                                 "frame_id empty by default)")
+    # The robot as validation resolved it (a registered name is resolved once, where the
+    # caller's key is known, and planned in a worker thread later).
+    _robot: RobotInfo | None = PrivateAttr(None)
 
     @field_validator("robot")
     @classmethod
-    def _known_robot(cls, v: str | None) -> str | None:
-        if v is not None and v not in robot_names():
-            raise ValueError(f"unknown robot {v!r}; known robots: {', '.join(robot_names())}")
+    def _known_robot(cls, v):
+        if isinstance(v, str) and v.startswith("urdf:"):
+            raise ValueError("a robot is named by its name, or given by {urdf: ...}")
+        _robot_info(v)  # refused here, naming the robot's field, when unknown or invalid
         return v
 
     @field_validator("via_points")
@@ -135,11 +176,12 @@ class PlanRequest(BaseModel):
     def _via_shape(cls, v: list[list[float]], info: ValidationInfo):
         if len(v) < 2:
             raise ValueError("needs at least 2 via-points (rows)")
-        robot = info.data.get("robot")
-        N = get_robot(robot).n_joints if robot else len(v[0])
+        robot = _robot_info(info.data.get("robot")) if "robot" in info.data else None
+        N = robot.n_joints if robot else len(v[0])
         for i, row in enumerate(v):
             if len(row) != N:
-                raise ValueError(f"row {i} has {len(row)} values; robot {robot!r} has {N} joints")
+                who = f"robot {robot.name!r} has {N} joints" if robot else f"row 0 has {N}"
+                raise ValueError(f"row {i} has {len(row)} values; {who}")
         return v
 
     @field_validator("intervals")
@@ -153,10 +195,11 @@ class PlanRequest(BaseModel):
     @field_validator("limits")
     @classmethod
     def _limits_len(cls, v: LimitsModel, info: ValidationInfo):
-        robot = info.data.get("robot")
-        if not robot:
+        robot = _robot_info(info.data.get("robot")) if "robot" in info.data else None
+        via = info.data.get("via_points")
+        N = robot.n_joints if robot else (len(via[0]) if via else None)
+        if N is None:
             return v
-        N = get_robot(robot).n_joints
         for name in ("velocity", "acceleration", "jerk", "torque"):
             vals = getattr(v, name)
             if vals is not None and len(vals) != N:
@@ -173,8 +216,12 @@ class PlanRequest(BaseModel):
     @field_validator("payload")
     @classmethod
     def _payload_robot(cls, v, info: ValidationInfo):
-        if v and info.data.get("robot") not in (None, "puma600"):
-            raise ValueError("the payload variant exists for the PUMA 600 only")
+        robot = info.data.get("robot")
+        if v is True and robot not in (None, "puma600"):
+            raise ValueError("the report's loaded link exists for the PUMA 600 only; give {mass, com, inertia, "
+                             "frame} for another robot's payload")
+        if isinstance(v, PayloadModel) and robot is None:
+            raise ValueError("a payload needs a robot (with robot null the plan is kinematic)")
         return v
 
     @model_validator(mode="after")
@@ -182,19 +229,89 @@ class PlanRequest(BaseModel):
         if self.trajectory_points == "via_points" and self.mode != "constrained":
             raise InvalidProblem("one point per via-point needs constrained mode (unconstrained, the joints pass "
                                  "via-point i at different instants)", field="trajectory_points")
+        self._robot = info = _robot_info(self.robot)
         if self.robot is None and self.dynamics:
             raise InvalidProblem("the dynamics need a robot model; with robot null the plan is kinematic",
                                  field="dynamics")
+        if info is not None and self.dynamics and not info.has_dynamics:
+            raise InvalidProblem(f"robot {info.name!r} has no inertial data (its URDF's links carry no <inertial> "
+                                 f"with a mass): it plans kinematically, with dynamics false", field="dynamics")
+        if isinstance(self.payload, PayloadModel) and not self.use_dynamics:
+            raise InvalidProblem("a payload matters to the dynamics only: set dynamics true, or leave the payload out",
+                                 field="payload")
+        self.resolved_limits()  # every limit given by someone, none looser than the robot's
         lower, upper = self.position_bounds_rad()
-        via = np.asarray(self.via_points, float) * self.unit_factor
+        f = self.unit_factors
+        via = np.asarray(self.via_points, float) * f
         tol = 1e-12 * (1.0 + np.abs(via))
         out = (via < lower - tol) | (via > upper + tol)
         if out.any():
             i, j = (int(x) for x in np.argwhere(out)[0])
-            lo, hi = lower[j] / self.unit_factor, upper[j] / self.unit_factor
+            lo, hi = lower[j] / f[j], upper[j] / f[j]
+            unit = "m" if self.linear[j] else self.units
             raise InvalidProblem(f"via_points[{i}][{j}] = {self.via_points[i][j]} lies outside the position "
-                                 f"bounds [{lo:.6g}, {hi:.6g}] {self.units}", field="via_points")
+                                 f"bounds [{lo:.6g}, {hi:.6g}] {unit}", field="via_points")
         return self
+
+    @property
+    def robot_info(self) -> RobotInfo | None:
+        return self._robot if self._robot is not None else _robot_info(self.robot)
+
+    @property
+    def robot_key(self) -> str | None:
+        """The registry's key of the robot (its name, or the ``urdf:...`` key of a URDF robot)."""
+        info = self.robot_info
+        return None if info is None else info.key
+
+    @property
+    def robot_name(self) -> str | None:
+        info = self.robot_info
+        return None if info is None else info.name
+
+    @property
+    def linear(self) -> np.ndarray:
+        """Per joint, True for a prismatic joint (metres whatever ``units``)."""
+        info = self.robot_info
+        return np.zeros(self.n_joints, bool) if info is None else info.linear
+
+    @property
+    def unit_factors(self) -> np.ndarray:
+        """Per joint, SI per request unit: pi/180 for an angle in deg, 1 for rad and for metres."""
+        return np.where(self.linear, 1.0, self.unit_factor)
+
+    def resolved_limits(self) -> dict[str, np.ndarray]:
+        """Velocity, acceleration and jerk limits in SI units (before ``scaling``): the
+        request's where it gives them, else the robot's; a request's limit looser than the
+        robot's, or a limit nobody gives, is refused naming it."""
+        info = self.robot_info
+        f = self.unit_factors
+        out = {}
+        for kind in ("velocity", "acceleration", "jerk"):
+            given = getattr(self.limits, kind)
+            robot = info.limit(kind) if info is not None else np.full(self.n_joints, np.nan)
+            if given is None:
+                missing = np.flatnonzero(np.isnan(robot))
+                if len(missing):
+                    j = int(missing[0])
+                    who = f"joint {self._joint_name(j)!r} of robot {info.name!r}" if info is not None else "a request"
+                    more = " (or robot.joint_limits: max_" + kind + ")" if info is not None and not info.builtin else ""
+                    raise InvalidProblem(f"needed: {who} has no {kind} limit; give limits.{kind}{more}",
+                                         field=f"limits.{kind}")
+                out[kind] = robot.copy()
+                continue
+            value = np.asarray(given, float) * f
+            looser = np.flatnonzero(value > robot * (1.0 + 1e-12))  # nan (no robot limit) compares False
+            if len(looser):
+                j = int(looser[0])
+                raise InvalidProblem(f"joint {self._joint_name(j)!r}: {given[j]:g} is above robot {info.name!r}'s "
+                                     f"limit {robot[j] / f[j]:g}; a request may tighten a robot's limit, never "
+                                     f"loosen it", field=f"limits.{kind}")
+            out[kind] = value
+        return out
+
+    def _joint_name(self, j: int) -> str:
+        info = self.robot_info
+        return info.joint_names[j] if info is not None else f"joint{j + 1}"
 
     @property
     def unit_factor(self) -> float:
@@ -206,45 +323,88 @@ class PlanRequest(BaseModel):
 
     @property
     def use_dynamics(self) -> bool:
-        return self.robot is not None if self.dynamics is None else self.dynamics
+        if self.dynamics is not None:
+            return self.dynamics
+        info = self.robot_info
+        return info is not None and info.has_dynamics
 
     def position_bounds_rad(self):
+        """Position bounds in SI units (rad, m): the request's where it gives them (within the
+        robot's), else the robot's."""
+        info = self.robot_info
+        if info is None:
+            robot_lo, robot_hi = np.full(self.n_joints, -np.inf), np.full(self.n_joints, np.inf)
+        else:
+            robot_lo, robot_hi = info.lower.copy(), info.upper.copy()
         if self.limits.position is None:
-            if self.robot is None:
-                return np.full(self.n_joints, -np.inf), np.full(self.n_joints, np.inf)
-            info = get_robot(self.robot)
-            return info.lower.copy(), info.upper.copy()
-        f = self.unit_factor
-        return np.asarray(self.limits.position.lower) * f, np.asarray(self.limits.position.upper) * f
+            return robot_lo, robot_hi
+        f = self.unit_factors
+        lo, hi = np.asarray(self.limits.position.lower) * f, np.asarray(self.limits.position.upper) * f
+        for name, v, wider in (("lower", lo, lo < robot_lo - 1e-12 * (1 + np.abs(robot_lo))),
+                               ("upper", hi, hi > robot_hi + 1e-12 * (1 + np.abs(robot_hi)))):
+            if wider.any():
+                j = int(np.flatnonzero(wider)[0])
+                raise InvalidProblem(f"joint {self._joint_name(j)!r}: {v[j] / f[j]:.6g} is outside robot "
+                                     f"{info.name!r}'s range [{robot_lo[j] / f[j]:.6g}, {robot_hi[j] / f[j]:.6g}]; "
+                                     f"a request may tighten a robot's limit, never loosen it",
+                                     field=f"limits.position.{name}")
+        return np.maximum(lo, robot_lo), np.minimum(hi, robot_hi)
 
     def to_problem(self) -> Problem:
         """The problem in radians and SI units, its velocity, acceleration and jerk limits
         multiplied by ``scaling``."""
-        f = self.unit_factor
+        f = self.unit_factors
         lower, upper = self.position_bounds_rad()
         lim = self.limits
         # Clip via-points that sit on a bound up to rounding of the unit conversion.
         via = np.clip(np.asarray(self.via_points, float) * f, lower, upper)
-        if self.robot is None:
+        info = self.robot_info
+        if info is None:
             names = [f"joint{j + 1}" for j in range(self.n_joints)]
             torque = None if lim.torque is None else np.asarray(lim.torque, float)
         else:
-            info = get_robot(self.robot)
             names = list(info.joint_names)
             torque = np.asarray(lim.torque, float) if lim.torque is not None else info.effort.copy()
+            if lim.torque is not None:
+                looser = np.flatnonzero(torque > info.effort * (1.0 + 1e-12))
+                if len(looser):
+                    j = int(looser[0])
+                    raise InvalidProblem(f"joint {names[j]!r}: {torque[j]:g} is above robot {info.name!r}'s effort "
+                                         f"limit {info.effort[j]:g}; a request may tighten a robot's limit, never "
+                                         f"loosen it", field="limits.torque")
+        dynamics = self.use_dynamics
+        if dynamics and torque is not None and np.isnan(torque).any():
+            j = int(np.flatnonzero(np.isnan(torque))[0])
+            raise InvalidProblem(f"needed: joint {names[j]!r} has no effort limit in the robot's URDF; give "
+                                 f"limits.torque (or plan with dynamics false)", field="limits.torque")
+        v = self.resolved_limits()
         sc = self.scaling
+        payload = self.payload.payload() if isinstance(self.payload, PayloadModel) else self.payload
+        theta = math.radians(THETA_DIV_DEG) if self.search.theta_div is None else self.search.theta_div * f
+        if self.search.theta_div is None and self.linear.any():
+            # 10 degrees of an angle; for a prismatic joint the same fraction of its range, or 1 cm
+            span = upper - lower
+            theta = np.where(self.linear, np.where(np.isfinite(span), span / 36.0, 0.01), theta)
         return Problem(
             via_points=via,
-            limits=Limits(np.asarray(lim.velocity) * (f * sc.velocity), np.asarray(lim.acceleration) * (f * sc.acceleration),
-                          np.asarray(lim.jerk) * (f * sc.jerk), lower, upper, torque),
+            limits=Limits(v["velocity"] * sc.velocity, v["acceleration"] * sc.acceleration, v["jerk"] * sc.jerk,
+                          lower, upper, torque),
             intervals=None if self.intervals is None else np.asarray(self.intervals, float),
             mode=self.mode,
             continuity=self.continuity,
-            search=SearchOptions(self.search.enabled, math.radians(THETA_DIV_DEG) if self.search.theta_div is None
-                                 else self.search.theta_div * f, self.search.tol),
+            search=SearchOptions(self.search.enabled, theta, self.search.tol),
             joint_names=names,
-            robot=self.robot,
-            dynamics=self.use_dynamics,
-            payload=self.payload,
+            robot=None if info is None else info.key,
+            dynamics=dynamics,
+            payload=payload,
             refine=self.refine,
         )
+
+
+def _robot_info(robot) -> RobotInfo | None:
+    """The robot of a request's ``robot`` value (None without a robot)."""
+    if robot is None:
+        return None
+    if isinstance(robot, UrdfRobotModel):
+        return robot_from_urdf(robot.urdf, robot.name, robot.joints, robot.joint_limits)
+    return get_robot(robot)

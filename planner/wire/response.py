@@ -226,7 +226,7 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
     known only once the plan is made; past ``max_samples`` the request is refused naming
     ``sample_rate``, since a long plan sampled finely fills the memory."""
     plan, timing = timed(req, plan)
-    f = 1.0 / req.unit_factor
+    f = 1.0 / req.unit_factors  # per joint: a prismatic joint stays in m
     traj = plan.trajectory
     total = traj.total_time
     q = req.timing.duration_quantum
@@ -237,8 +237,8 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
             f"limit of {max_samples}; lower sample_rate (0 for none: the pieces are the exact trajectory)",
             field="sample_rate")
     pieces = []
-    for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds):
-        pieces.append([Piece(kind=k[p], t0=float(b[p]), t1=float(b[p + 1]), coeffs=_clean(c[p] * f))
+    for b, c, k, fj in zip(traj.breaks, traj.coeffs, traj.kinds, f):
+        pieces.append([Piece(kind=k[p], t0=float(b[p]), t1=float(b[p + 1]), coeffs=_clean(c[p] * fj))
                        for p in range(len(c))])
     samples = jt = None
     header = Header(stamp=Stamp(**req.header.stamp.model_dump()), frame_id=req.header.frame_id)

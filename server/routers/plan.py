@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import asyncio
 import uuid
 from typing import Annotated
 
 from fastapi import APIRouter, Body, Request, Response
 
 from planner.wire import PUMA_EXAMPLE, PlanRequest
+from planner.wire.request import UrdfRobotModel
 
 from ..deps import PoolDep, SettingsDep, StoreDep, ViewerDep
 from ..schemas import ErrorMessage, PlanResult, ValidationErrors
@@ -47,8 +49,10 @@ async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)
     plan_id = uuid.uuid4().hex
     stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
     store.put(stored)
+    if isinstance(req.robot, UrdfRobotModel):  # its plan's page can show it after a restart too
+        await asyncio.to_thread(request.app.state.robots.remember, req.robot_info, req.robot.model_dump())
     if viewer is not None and req.robot is not None:  # at once; the viewer thread reads it within a frame
-        viewer.submit(stored.body, req, plan_id, req.robot)
+        viewer.submit(stored.body, req, plan_id, req.robot_key)
     # The JSON was made in the planning thread; return it as it is.
     return Response(stored.body, media_type="application/json",
                     headers={"X-Plan-Id": plan_id, "Location": f"/plans/{plan_id}"})

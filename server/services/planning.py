@@ -144,10 +144,16 @@ def compute_plan(req: PlanRequest, plan_id: str, max_samples: int) -> StoredPlan
     result = plan(req.to_problem())
     resp = build_response(req, result, max_samples)
     out = PlanResult.model_construct(id=plan_id, **{k: getattr(resp, k) for k in PlanResponse.model_fields})
-    summary = PlanSummary(id=plan_id, created=time.time(), robot=req.robot, mode=resp.mode,
+    summary = PlanSummary(id=plan_id, created=time.time(), robot=_robot_of(req), mode=resp.mode,
                           n_via_points=len(req.via_points), total_time=resp.total_time,
                           ok=resp.report.checks.ok, compute_ms=resp.report.compute_ms)
     return StoredPlan(summary=summary, body=out.model_dump_json().encode())
+
+
+def _robot_of(req: PlanRequest) -> str | None:
+    """What a kept plan names as its robot: the name the request gave, or the key of a robot
+    given by its URDF (the registry answers it: see server.services.robots)."""
+    return req.robot if isinstance(req.robot, str) or req.robot is None else req.robot_key
 
 
 __all__ = ["ClientGone", "PlanningPool", "PlanningTimeout", "ServerBusy", "compute_plan"]

@@ -49,5 +49,5 @@ async def plan_the_example(app) -> None:
         log.exception("planning the PUMA example for the viewer failed")
         return
     app.state.store.put(stored)
-    app.state.viewer.submit(stored.body, req, plan_id, req.robot)
+    app.state.viewer.submit(stored.body, req, plan_id, req.robot_key)
     shown.info("ocqs viewer: the PUMA example is plan %s (%.3f s)", plan_id, stored.summary.total_time)

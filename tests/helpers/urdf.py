@@ -1,0 +1,96 @@
+"""URDF robots written for the tests: a 3-joint arm (one revolute, one continuous, one
+prismatic joint) with inertials, its MoveIt joint limits, and hostile variants."""
+
+from __future__ import annotations
+
+THREE_JOINT_URDF = """<?xml version="1.0"?>
+<robot name="tri">
+  <link name="base"/>
+  <link name="upper">
+    <inertial><origin xyz="0 0 0.2"/><mass value="2.0"/>
+      <inertia ixx="0.03" iyy="0.03" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="forearm">
+    <inertial><origin xyz="0.15 0 0"/><mass value="1.0"/>
+      <inertia ixx="0.004" iyy="0.01" izz="0.01" ixy="0.001" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="slider">
+    <inertial><origin xyz="0.02 0 0"/><mass value="0.5"/>
+      <inertia ixx="0.001" iyy="0.002" izz="0.002" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <link name="tool"/>
+  <joint name="shoulder" type="revolute">
+    <parent link="base"/><child link="upper"/><origin xyz="0 0 0.1"/><axis xyz="0 1 0"/>
+    <limit lower="-2.0" upper="2.0" velocity="2.0" effort="80"/>
+  </joint>
+  <joint name="wrist" type="continuous">
+    <parent link="upper"/><child link="forearm"/><origin xyz="0 0 0.4" rpy="0.3 0 0"/><axis xyz="0 0 1"/>
+    <limit velocity="3.0" effort="20"/>
+  </joint>
+  <joint name="slide" type="prismatic">
+    <parent link="forearm"/><child link="slider"/><origin xyz="0.3 0 0"/><axis xyz="1 0 0"/>
+    <limit lower="0.0" upper="0.3" velocity="0.5" effort="100"/>
+  </joint>
+  <joint name="tool_joint" type="fixed">
+    <parent link="slider"/><child link="tool"/><origin xyz="0.05 0 0"/>
+  </joint>
+</robot>
+"""
+
+# MoveIt's joint_limits.yaml, as JSON
+THREE_JOINT_LIMITS = {"joint_limits": {
+    "shoulder": {"has_acceleration_limits": True, "max_acceleration": 5.0, "has_jerk_limits": True, "max_jerk": 50.0},
+    "wrist": {"has_velocity_limits": True, "max_velocity": 2.5, "has_acceleration_limits": True,
+              "max_acceleration": 8.0, "has_jerk_limits": True, "max_jerk": 80.0},
+    "slide": {"has_acceleration_limits": True, "max_acceleration": 1.0, "has_jerk_limits": True, "max_jerk": 10.0},
+}}
+
+# via-points: shoulder (deg or rad), wrist (several turns), slide (m, never converted)
+THREE_JOINT_VIA_DEG = [[0.0, 0.0, 0.0], [40.0, 200.0, 0.2], [-30.0, 720.0, 0.05], [10.0, 650.0, 0.25]]
+
+
+def three_joint_request(units: str = "deg", **extra) -> dict:
+    via = THREE_JOINT_VIA_DEG if units == "deg" else [[r[0] * 3.141592653589793 / 180.0,
+                                                       r[1] * 3.141592653589793 / 180.0, r[2]]
+                                                      for r in THREE_JOINT_VIA_DEG]
+    body = {"robot": {"urdf": THREE_JOINT_URDF, "joint_limits": THREE_JOINT_LIMITS}, "units": units,
+            "via_points": via, "limits": {}, "sample_rate": 50}
+    body.update(extra)
+    return body
+
+
+BILLION_LAUGHS = """<?xml version="1.0"?>
+<!DOCTYPE robot [
+  <!ENTITY a "aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa">
+  <!ENTITY b "&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;&a;">
+  <!ENTITY c "&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;&b;">
+  <!ENTITY d "&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;&c;">
+  <!ENTITY e "&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;&d;">
+  <!ENTITY f "&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;&e;">
+  <!ENTITY g "&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;&f;">
+]>
+<robot name="&g;"><link name="base"/></robot>
+"""
+
+EXTERNAL_ENTITY = """<?xml version="1.0"?>
+<!DOCTYPE robot [<!ENTITY secret SYSTEM "file:///etc/passwd">]>
+<robot name="x"><link name="base">&secret;</link><link name="l1"/>
+  <joint name="j" type="revolute"><parent link="base"/><child link="l1"/>
+    <limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+</robot>
+"""
+
+DOCTYPE_ONLY = """<?xml version="1.0"?>
+<!DOCTYPE robot SYSTEM "http://example.invalid/robot.dtd">
+<robot name="x"><link name="base"/></robot>
+"""
+
+
+def with_mesh(path: str) -> str:
+    """The 3-joint URDF with a visual mesh at ``path`` on its forearm."""
+    return THREE_JOINT_URDF.replace(
+        '<link name="forearm">',
+        f'<link name="forearm"><visual><geometry><mesh filename="{path}"/></geometry></visual>')
+
+
+SCRIPT_LINK = THREE_JOINT_URDF.replace('"slider"', '"&lt;script&gt;alert(1)&lt;/script&gt;"')
