@@ -53,6 +53,9 @@ class Settings(BaseSettings):
     viewer_port: int = Field(8080, ge=0, le=65535,
                              description="port the viewer asks for (the next free one if busy; /health shows the real one)")
     viewer_host: str = Field("127.0.0.1", description="address the viewer binds")
+    viewer_follow: bool = Field(False, description="the viewer shows every plan the store keeps, whichever replica "
+                                                   "made it (for one viewer process beside replicas sharing a store)")
+    viewer_follow_interval: float = Field(1.0, gt=0, description="seconds between the viewer's looks at the store")
     viewer_example: bool = Field(True, description="with the viewer on, plan the report's PUMA case at start so "
                                                    "that the viewer shows it at once")
     max_request_bytes: int = Field(1 << 20, gt=0, description="largest accepted request body (bytes); more is 413")

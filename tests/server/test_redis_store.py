@@ -9,12 +9,14 @@ real ``python -m server serve`` processes.
 - two store clients (two replicas) writing at once leave the bounds exact;
 - two service processes on different ports sharing one Redis: a plan posted to one is
   answered by the other byte for byte, and verified; with keys, only to the key that made it;
+  a viewer following the store (``OCQS_VIEWER_FOLLOW``) shows a plan another replica made;
 - settings: ``OCQS_STORE_URL=redis://...`` and ``OCQS_STORE_TTL``, and a Redis that does not
   answer refused by ``ocqs serve`` with a message (no traceback), 503 while serving.
 """
 
 from __future__ import annotations
 
+import asyncio
 import json
 import shutil
 import subprocess
@@ -30,7 +32,7 @@ from planner.wire import PUMA_EXAMPLE
 from server import Settings
 from server.services.redis_store import RedisPlanStore
 from server.services.store import open_store
-from tests.helpers.browser import free_port, running_service
+from tests.helpers.browser import app_with_client, free_port, running_service
 from tests.helpers.responses import assert_response_verified
 from tests.server.test_store import quick, stored
 
@@ -236,6 +238,29 @@ def test_with_keys_a_replica_answers_a_plan_to_the_key_that_made_it_only(redis_u
         assert httpx.get(other + f"/plans/{plan_id}", headers=bob, timeout=30, trust_env=False).status_code == 404
         assert httpx.get(other + "/plans", headers=bob, timeout=30, trust_env=False).json()["plans"] == []
         assert httpx.get(other + f"/plans/{plan_id}", timeout=30, trust_env=False).status_code == 401
+
+
+def test_a_viewer_process_follows_the_plans_another_replica_makes(redis_url):
+    """The viewer (real viser, in this process) of an app following the shared store shows a
+    plan posted to a replica process it has never talked to."""
+    raw(redis_url).flushdb()
+
+    async def scenario():
+        async with app_with_client(store_url=redis_url, viewer=True, viewer_port=free_port(), viewer_example=False,
+                                   viewer_follow=True, viewer_follow_interval=0.2) as (app, _client):
+            assert app.state.viewer is not None and app.state.follower is not None
+            with running_service(**REPLICA, store_url=redis_url) as (replica, _h):
+                posted = httpx.post(replica + "/plan", json=quick(), timeout=120, trust_env=False)
+                assert posted.status_code == 200, posted.text[:2000]
+                plan_id = posted.headers["X-Plan-Id"]
+                deadline = time.monotonic() + 30
+                while plan_id not in app.state.viewer.plan_ids():
+                    assert time.monotonic() < deadline, "the viewer did not show the other replica's plan"
+                    await asyncio.sleep(0.1)
+            assert app.state.viewer.plan_ids()[0] == plan_id
+            assert_response_verified(posted.json(), quick())
+
+    asyncio.run(scenario())
 
 
 # ---- settings -------------------------------------------------------------------------
