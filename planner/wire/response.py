@@ -114,6 +114,9 @@ class PlanResponse(BaseModel):
     mode: Literal["constrained", "unconstrained"]
     continuity: str = "C1"
     joint_names: list[str]
+    joint_kinds: list[Literal["revolute", "continuous", "prismatic"]] | None = Field(
+        None, description="per joint: a prismatic joint's positions are in m whatever units says (revolute for "
+                          "every joint without a robot)")
     via_times: list[list[float]]
     pieces: list[list[Piece]]
     samples: Samples | None = None
@@ -263,7 +266,8 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
                     assumed_intervals=_clean(plan.intervals), dynamics=plan.dynamics, refine=plan.refine,
                     timing=timing)
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
-                        joint_names=names, via_times=_clean(traj.via_times), pieces=pieces,
+                        joint_names=names, joint_kinds=list(req.robot_info.kinds) if req.robot_info is not None
+                        else ["revolute"] * len(names), via_times=_clean(traj.via_times), pieces=pieces,
                         samples=samples, joint_trajectory=jt, report=report)
 
 

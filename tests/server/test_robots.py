@@ -55,6 +55,7 @@ async def test_a_urdf_robot_plans_with_its_limits_and_its_torques_are_pinocchios
     out = r.json()
     _verified(out, body)
     assert out["joint_names"] == ["shoulder", "wrist", "slide"]
+    assert out["joint_kinds"] == ["revolute", "continuous", "prismatic"]
     tau = np.asarray(out["samples"]["torque"])
     np.testing.assert_allclose(tau, _torques_by_pinocchio(out), rtol=1e-9, atol=1e-9)
     ratio = out["report"]["checks"]["max_ratio"]
