@@ -22,10 +22,12 @@ import viser.uplot
 from .plan_data import PROFILES, ViewerPlan, load_plan
 from .robot import RobotView
 from .scene import add_plan_geometry, setup_scene
+from .text import escape_label
 
 log = logging.getLogger("ocqs.viewer")
 
 MAX_FPS = 30.0
+MAX_ROBOTS = 8  # robots kept in the scene (hidden but one)
 _SLIDER_HZ = 10.0  # time slider updates while playing
 _PLOT_HZ = 4.0  # profile cursor updates while playing
 _NO_PLAN = "(no plan yet)"
@@ -45,6 +47,8 @@ def with_cursor(t: np.ndarray, y: np.ndarray, band, now: float) -> tuple[np.ndar
     x = np.insert(t, k, [now, now])
     yv = np.insert(y, k, [np.interp(now, t, y)] * 2)
     lo, hi = band if band is not None else (np.nan, np.nan)
+    # No bound (a continuous joint's position, a limit nobody gave): no line, NaN for uPlot.
+    lo, hi = (float(v) if np.isfinite(v) else np.nan for v in (lo, hi))
     finite = [v for v in (lo, hi) if np.isfinite(v)]
     span = (min([y.min(), *finite]), max([y.max(), *finite]))
     cursor = np.full(x.shape, np.nan)
@@ -52,11 +56,17 @@ def with_cursor(t: np.ndarray, y: np.ndarray, band, now: float) -> tuple[np.ndar
     return x, yv, np.full(x.shape, hi), np.full(x.shape, lo), cursor
 
 
+def profile_title(plan: ViewerPlan, profile: str, j: int) -> str:
+    """A profile panel's title: the profile, its unit (m and N for a prismatic joint), the joint (escaped)."""
+    unit = "N" if profile == "torque" and plan.linear[j] else _UNITS[profile].format(u=plan.joint_unit(j))
+    return f"{profile} ({unit}) · {escape_label(plan.joint_names[j])}"
+
+
 class PlanViewer:
     """``PlanViewer(port=8080)`` starts the viewer; ``submit(response)`` shows a plan."""
 
     def __init__(self, host: str = "127.0.0.1", port: int = 8080, max_plans: int = 32, fps: float = MAX_FPS,
-                 robot: str = "puma600"):
+                 robot: str | None = "puma600"):
         self.fps = min(float(fps), MAX_FPS)
         self.max_plans = max(1, max_plans)
         self.server = viser.ViserServer(host=host, port=port, verbose=False)
@@ -66,7 +76,7 @@ class PlanViewer:
         self._lock = threading.Lock()
         self._inbox: queue.SimpleQueue = queue.SimpleQueue()
         self._plans: OrderedDict[str, ViewerPlan] = OrderedDict()  # oldest first
-        self._robots: dict[str, RobotView] = {}
+        self._robots: OrderedDict[str, RobotView] = OrderedDict()  # by key, least recently shown first
         self._geometry: list = []
         self._plan: ViewerPlan | None = None
         self._t = 0.0
@@ -77,7 +87,8 @@ class PlanViewer:
         self._stop = threading.Event()
 
         self._add_controls()
-        self._show_robot(robot)
+        if robot is not None:  # None: an empty scene until the first plan
+            self._show_robot(robot)
         self._thread = threading.Thread(target=self._run, name="ocqs-viewer", daemon=True)
         self._thread.start()
 
@@ -205,6 +216,11 @@ class PlanViewer:
     def _show_robot(self, robot: str) -> RobotView:
         if robot not in self._robots:
             self._robots[robot] = RobotView(self.server, robot)
+            # A robot per URDF a request sent: keep the scene bounded (plans of one removed
+            # bring it back when shown again).
+            while len(self._robots) > MAX_ROBOTS:
+                self._robots.popitem(last=False)[1].remove()
+        self._robots.move_to_end(robot)
         for name, view in self._robots.items():
             view.visible = name == robot
         return self._robots[robot]
@@ -216,8 +232,9 @@ class PlanViewer:
         self._geometry = add_plan_geometry(self.server, plan, view.lift)
         # The panels first, then the plan becomes current: whoever sees ``current`` sees them.
         self.gui_time.max = round(plan.total_time, 2)
-        if tuple(self.gui_joint.options) != tuple(plan.joint_names):
-            self.gui_joint.options = tuple(plan.joint_names)
+        joints = self._joint_labels(plan)
+        if tuple(self.gui_joint.options) != joints:
+            self.gui_joint.options = joints
         self.gui_info.content = plan.summary_markdown()
         with self._lock:
             if self.gui_plan.value != plan.label:
@@ -262,9 +279,15 @@ class PlanViewer:
         if newest is not None:
             self._show(newest)
 
+    @staticmethod
+    def _joint_labels(plan: ViewerPlan) -> tuple[str, ...]:
+        """The joint dropdown's options: the names escaped (a request's URDF names them)."""
+        return tuple(escape_label(name) for name in plan.joint_names)
+
     def _draw_plots(self, plan: ViewerPlan, t: float) -> None:
         joint = self.gui_joint.value
-        j = plan.joint_names.index(joint) if joint in plan.joint_names else 0
+        labels = self._joint_labels(plan)
+        j = labels.index(joint) if joint in labels else 0
         fresh = self._plotted != (plan.plan_id, j)  # axes and titles change only with the plan or joint
         self._plotted = (plan.plan_id, j)
         for name, handle in self.gui_plots.items():
@@ -278,7 +301,7 @@ class PlanViewer:
                 # Explicit ranges: uPlot's auto range does not skip the cursor's NaN.
                 handle.scales = {"x": viser.uplot.Scale(time=False, range=(0.0, float(plan.total_time))),
                                  "y": viser.uplot.Scale(auto=False, range=(float(lo - pad), float(hi + pad)))}
-                handle.title = f"{name} ({_UNITS[name].format(u=plan.units)}) · {plan.joint_names[j]}"
+                handle.title = profile_title(plan, name, j)
             handle.data = data
 
     def _run(self) -> None:

@@ -5,6 +5,11 @@ response's polynomial ``pieces``, never from the sampled convenience arrays), th
 the report's figures 8 to 15 on a plot grid, the limits to draw against them, the via-point
 configurations and the flange positions at them and along the path (Pinocchio forward
 kinematics on the robot's model). No viser here: this module is plain numpy + planner.
+
+The robot is a registry key (a built-in name, or the ``urdf:...`` key of a URDF robot) or a
+name a resolver knows. Units are per joint: an angle in the plan's ``units``, a prismatic
+joint always in metres (the request's ``unit_factors``). A continuous joint has no position
+bounds (infinite): nothing is drawn for them.
 """
 
 from __future__ import annotations
@@ -14,9 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from planner.robots import get_robot, load_model, robot_names
+from planner.robots import RobotInfo, get_robot, load_model, robot_names
 from planner.robots.model import flange_frame
 from planner.wire import PlanRequest
+
+from .text import escape_label, escape_markdown
 
 PROFILES = ("position", "velocity", "acceleration", "jerk", "torque")
 _DERIVATIVE = {"position": 0, "velocity": 1, "acceleration": 2, "jerk": 3}
@@ -67,7 +74,7 @@ class ProfileLimits:
 @dataclass
 class ViewerPlan:
     plan_id: str
-    robot: str
+    robot: str  # the registry's key
     units: str
     mode: str
     total_time: float
@@ -83,19 +90,36 @@ class ViewerPlan:
     report: dict = field(repr=False)
     torque_note: str = ""
     continuity: str = "C1"
+    robot_name: str = ""  # as the robot calls itself (from a request: shown escaped)
+    unit_factors: np.ndarray | None = None  # per joint, SI per plan unit (None: all angles)
+    linear: np.ndarray | None = None  # per joint, True for a prismatic joint (m)
+    flange: str = ""  # the frame whose path is drawn (a link of a request's URDF: shown escaped)
+
+    def __post_init__(self):
+        n = len(self.joint_names)
+        if self.linear is None:
+            self.linear = np.zeros(n, bool)
+        if self.unit_factors is None:
+            self.unit_factors = np.where(self.linear, 1.0, self.unit_factor)
+        self.robot_name = self.robot_name or self.robot
 
     @property
     def unit_factor(self) -> float:
+        """SI per plan unit of an angle (a prismatic joint's is 1: see ``unit_factors``)."""
         return math.pi / 180.0 if self.units == "deg" else 1.0
+
+    def joint_unit(self, j: int) -> str:
+        return "m" if self.linear[j] else self.units
 
     @property
     def label(self) -> str:
-        return f"{self.plan_id[:8]} · {self.robot} · {self.total_time:.2f} s"
+        """The plan in the viewer's dropdown (the robot's name HTML-escaped)."""
+        return f"{self.plan_id[:8]} · {escape_label(self.robot_name)} · {self.total_time:.2f} s"
 
     def q(self, t: float) -> np.ndarray:
-        """Joint positions (rad) at time t, from the exact pieces."""
+        """Joint positions (rad, m) at time t, from the exact pieces."""
         t = min(max(float(t), 0.0), self.total_time)
-        return np.array([jp.evaluate(t)[0] for jp in self.pieces]) * self.unit_factor
+        return np.array([jp.evaluate(t)[0] for jp in self.pieces]) * self.unit_factors
 
     def summary_markdown(self) -> str:
         rep = self.report
@@ -106,20 +130,22 @@ class ViewerPlan:
         refine = rep.get("refine") or {}  # absent or null without "refine": true
         refined = f"refined ({refine.get('gain', 0.0):.3f} s saved) · " if refine.get("kept") == "refined" else ""
         lines = [
-            f"**Plan** `{self.plan_id[:8]}` · {self.robot} · {self.mode} · {self.continuity} · {refined}"
+            f"**Plan** `{self.plan_id[:8]}` · {escape_markdown(self.robot_name)} · {self.mode} · {self.continuity} · "
+            f"{refined}"
             f"{len(self.via_q)} via-points",
             "",
             "| | |",
             "|---|---|",
             f"| total time | **{self.total_time:.3f} s** |",
+            *([f"| flange path | {escape_markdown(self.flange)} |"] if self.flange else []),
             f"| lower bound | {rep['lower_bound']:.3f} s |",
             f"| gap | {rep['gap']:.3f} |",
             f"| checks | {'ok' if checks['ok'] else 'FAILED'} |",
             f"| max \\|x\\|/limit | {ratios} |",
             f"| computed in | {rep['compute_ms']:.0f} ms |",
         ]
-        for v in checks.get("violations", [])[:5]:
-            lines.append(f"\n- violation: {v}")
+        for v in checks.get("violations", [])[:5]:  # they name joints: escaped
+            lines.append(f"\n- violation: {escape_markdown(v)}")
         if self.limits.inferred:
             lines.append("\n_Limits read back from report.checks.max_ratio (no request given)._")
         if self.torque_note:
@@ -128,11 +154,18 @@ class ViewerPlan:
 
 
 def robot_for_joints(joint_names) -> str:
-    """The registered robot whose joint names are these (a saved response names no robot)."""
+    """The built-in robot whose joint names are these (a saved response names no robot).
+
+    A URDF robot cannot be found this way: its plans come with its key (``robot=``).
+    """
     for name in robot_names():
-        if tuple(get_robot(name).joint_names) == tuple(joint_names):
+        try:
+            info = get_robot(name)
+        except Exception:  # a built-in whose files are missing cannot be the one
+            continue
+        if tuple(info.joint_names) == tuple(joint_names):
             return name
-    raise ValueError(f"no registered robot has the joints {list(joint_names)}; pass the robot's name")
+    raise ValueError(f"no built-in robot has the joints {list(joint_names)}; pass the robot's name or key")
 
 
 def flange_positions(robot: str, q: np.ndarray) -> np.ndarray:
@@ -161,18 +194,19 @@ def _torques(robot: str, q, qd, qdd) -> np.ndarray:
 
 
 def _request_limits(req: PlanRequest) -> ProfileLimits:
-    f = req.unit_factor
+    """The limits the request planned against (its own, else its robot's), in its units."""
+    f = req.unit_factors
     lower, upper = req.position_bounds_rad()
-    lim = req.limits
-    torque = lim.torque if lim.torque is not None else get_robot(req.robot).effort
-    return ProfileLimits(lower / f, upper / f, np.asarray(lim.velocity, float), np.asarray(lim.acceleration, float),
-                         np.asarray(lim.jerk, float), np.asarray(torque, float))
+    v = req.resolved_limits()  # SI; a limit the request left out is the robot's
+    lim, info = req.limits, req.robot_info
+    torque = lim.torque if lim.torque is not None else (info.effort if info is not None else None)
+    return ProfileLimits(lower / f, upper / f, v["velocity"] / f, v["acceleration"] / f, v["jerk"] / f,
+                         None if torque is None else np.asarray(torque, float))
 
 
-def _inferred_limits(robot: str, units: str, profiles: dict, max_ratio: dict) -> ProfileLimits:
+def _inferred_limits(info: RobotInfo, factors: np.ndarray, profiles: dict, max_ratio: dict) -> ProfileLimits:
     """limit = max |x| / (max |x| / limit), per joint, from the verifier's ratios."""
-    f = math.pi / 180.0 if units == "deg" else 1.0
-    info = get_robot(robot)
+    f = factors
 
     def back(name):
         ratio = max_ratio.get(name)
@@ -191,14 +225,20 @@ def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id
     """The viewer's arrays for one response of ``POST /plan`` (a dict of its JSON).
 
     ``request``: the request it answers, for the limits; without it they are read back from
-    the verifier's ratios. ``robot``: the robot's name (the response names only its joints).
+    the verifier's ratios. ``robot``: the robot's key or name (the response names only its
+    joints; without either, a built-in robot with these joint names).
     """
     if isinstance(request, dict):
         request = PlanRequest.model_validate(request)
     if robot is None:
-        robot = request.robot if request is not None else robot_for_joints(response["joint_names"])
+        robot = request.robot_key if request is not None else robot_for_joints(response["joint_names"])
+    info = get_robot(robot)
+    robot = info.key
     units = response["units"]
-    f = math.pi / 180.0 if units == "deg" else 1.0
+    if request is not None:
+        f = np.asarray(request.unit_factors, float)
+    else:  # a prismatic joint is in metres whatever the units
+        f = np.where(info.linear, 1.0, math.pi / 180.0 if units == "deg" else 1.0)
     T = float(response["total_time"])
     pieces = []
     for row in response["pieces"]:
@@ -221,6 +261,8 @@ def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id
         st = np.asarray(samples["t"], float)
         tau = np.asarray(samples["torque"], float)
         profiles["torque"] = np.stack([np.interp(t, st, tau[:, j]) for j in range(N)], axis=1)
+    elif not info.has_dynamics:
+        torque_note = "No torque: the plan carries none and the robot has no inertial data."
     else:
         try:
             profiles["torque"] = _torques(robot, *(profiles[k] * f for k in ("position", "velocity", "acceleration")))
@@ -229,7 +271,7 @@ def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id
             torque_note = "No torque: the plan carries none and the robot has no dynamic model."
 
     limits = _request_limits(request) if request is not None else \
-        _inferred_limits(robot, units, profiles, response["report"]["checks"]["max_ratio"])
+        _inferred_limits(info, f, profiles, response["report"]["checks"]["max_ratio"])
     path_t = np.linspace(0.0, T, PATH_POINTS)
     path_q = np.stack([jp.evaluate(path_t) for jp in pieces], axis=1) * f
     return ViewerPlan(
@@ -237,4 +279,5 @@ def load_plan(response: dict, request: PlanRequest | dict | None = None, plan_id
         total_time=T, joint_names=list(response["joint_names"]), pieces=pieces, via_times=via_times, via_q=via_q,
         t=t, profiles=profiles, limits=limits, flange_via=flange_positions(robot, via_q),
         flange_path=flange_positions(robot, path_q), report=response["report"], torque_note=torque_note,
-        continuity=response.get("continuity", "C1"))
+        continuity=response.get("continuity", "C1"), robot_name=info.name, unit_factors=f, linear=info.linear.copy(),
+        flange=flange_frame(robot))
