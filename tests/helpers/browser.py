@@ -138,7 +138,13 @@ LINK_HUES = {"link2 orange": (15, 40), "link5 yellow": (45, 65), "link4 green": 
 def link_colour_pixels(image: np.ndarray) -> dict[str, int]:
     """Pixels of each of the PUMA's link colours, by hue: saturated and not dark, whatever the
     shading. The via-point markers (crimson), the path (black), the base and link 1 (greys)
-    and the background fall outside every window."""
+    and the background fall outside every window. (The viewer's capsules, drawn for a robot
+    without meshes, are orange and blue: they count too.)"""
+    return {name: int(mask.sum()) for name, mask in link_colour_masks(image).items()}
+
+
+def link_colour_masks(image: np.ndarray) -> dict[str, np.ndarray]:
+    """Where each of the link colours of :func:`link_colour_pixels` is, as boolean images."""
     rgb = image.astype(float) / 255.0
     mx, mn = rgb.max(axis=2), rgb.min(axis=2)
     d = np.maximum(mx - mn, 1e-9)
@@ -146,7 +152,7 @@ def link_colour_pixels(image: np.ndarray) -> dict[str, int]:
     r, g, b = rgb[..., 0], rgb[..., 1], rgb[..., 2]
     hue = np.select([mx == r, mx == g], [((g - b) / d) % 6, (b - r) / d + 2], (r - g) / d + 4) * 60.0
     vivid = (sat > 0.45) & (mx > 0.25)
-    return {name: int((vivid & (hue >= lo) & (hue <= hi)).sum()) for name, (lo, hi) in LINK_HUES.items()}
+    return {name: vivid & (hue >= lo) & (hue <= hi) for name, (lo, hi) in LINK_HUES.items()}
 
 
 def shows_the_arm(counts: dict[str, int], total: int = 400, colours: int = 2, each: int = 40) -> bool:

@@ -4,6 +4,10 @@ The service runs as ``ocqs serve`` with the viewer on (free loopback ports) and 
 report's PUMA case at start. Each check can fail: the render check counts the links' colours
 in the 3D view, the motion check compares two screenshots taken apart in time. Screenshots
 are kept in ``artifacts/``.
+
+A robot given by its URDF (issue 14) is shown by a viewer started here, with an empty scene
+first: drawn (its region differs from the empty scene's) and moving, with capsules and with
+meshes.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import sys
 import time
 
 import httpx
+import numpy as np
 import pytest
 
 from planner.wire import PUMA_EXAMPLE
@@ -24,6 +29,7 @@ from tests.helpers.browser import (
     changed_fraction,
     crop,
     free_port,
+    link_colour_masks,
     link_colour_pixels,
     running_service,
     screenshot,
@@ -31,6 +37,8 @@ from tests.helpers.browser import (
     wait_for_the_arm,
     wait_for_viser,
 )
+from tests.helpers.viewer_robots import HOSTILE_MESHES, body, three_joint_urdf, verified
+from viewer import PlanViewer
 
 MIN_MOTION = 0.002  # share of the crop's pixels that change in 1.5 s while the arm moves
 MIN_ARM_PIXELS = 150  # link-coloured pixels in any pose of the arm (thousands in most)
@@ -189,3 +197,92 @@ def test_ocqs_view_shows_a_saved_response(exported, browser, tmp_path):
         page.close()
         proc.terminate()
         proc.wait(15)
+
+
+# ---- a robot given by its URDF (issue 14) ------------------------------------------------------
+
+
+def _settled(page, name: str, timeout: float = 45.0) -> np.ndarray:
+    """The 3D view once two screenshots half a second apart agree (viser fades its canvas
+    in under software WebGL): the crop of the last."""
+    deadline = time.monotonic() + timeout
+    last = crop(screenshot(page, name))
+    while True:
+        time.sleep(0.5)
+        now = crop(screenshot(page, name))
+        if changed_fraction(last, now) < 0.0005 or time.monotonic() > deadline:
+            return now
+        last = now
+
+
+def _region(mask: np.ndarray, pad: int = 5) -> tuple[slice, slice]:
+    """The bounding box of ``mask``'s pixels, ``pad`` pixels wider."""
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    return (slice(max(rows[0] - pad, 0), rows[-1] + pad + 1), slice(max(cols[0] - pad, 0), cols[-1] + pad + 1))
+
+
+@pytest.fixture(scope="module")
+def urdf_plans():
+    """The 3-joint URDF robot, planned and verified: with meshes that resolve, and with
+    meshes at /etc/passwd (drawn with capsules, in orange and blue)."""
+    return {"capsules": verified(body(three_joint_urdf(HOSTILE_MESHES))), "meshes": verified(body(three_joint_urdf()))}
+
+
+@pytest.fixture(scope="module")
+def urdf_viewer_page(browser):
+    """A viewer that starts with an empty scene (no robot), in the browser."""
+    viewer = PlanViewer(port=0, robot=None, fps=20)
+    page = browser.new_page(viewport=VIEWPORT)
+    try:
+        page.goto(f"http://127.0.0.1:{viewer.port}/")
+        wait_for_viser(page)
+        yield viewer, page, _settled(page, "urdf-empty-scene")
+    finally:
+        page.close()
+        viewer.close()
+
+
+def _show(viewer, page, req, out, plan_id: str) -> None:
+    viewer.submit(out, req, plan_id, req.robot_key)
+    page.get_by_text(f"{out['total_time']:.3f} s").first.wait_for(timeout=30_000)  # its summary
+
+
+def test_a_urdf_robot_drawn_with_capsules_shows_and_moves_in_the_viewer(urdf_viewer_page, urdf_plans):
+    viewer, page, empty = urdf_viewer_page
+    assert sum(link_colour_pixels(empty).values()) < 50, link_colour_pixels(empty)  # the grid only
+    req, out = urdf_plans["capsules"]
+    _show(viewer, page, req, out, "c" * 32)
+    first, colours = wait_for_the_arm(page, "urdf-capsules-1")
+    assert shows_the_arm(colours, total=300, colours=2, each=30), colours  # orange and blue capsules
+    # Where the robot is drawn, the view is not the empty scene's.
+    rows, cols = _region(np.logical_or.reduce(list(link_colour_masks(first).values())))
+    changed = changed_fraction(empty[rows, cols], first[rows, cols])
+    print(f"capsules: {changed:.3f} of the robot's region differs from the empty scene")
+    assert changed >= 0.1  # about 0.2 here: the capsules fill part of their bounding box
+    time.sleep(1.0)
+    second = crop(screenshot(page, "urdf-capsules-2"))
+    moved = changed_fraction(first, second)
+    print(f"capsules: {moved:.4f} of the 3D view changed in 1 s")
+    assert moved >= MIN_MOTION
+    assert sum(link_colour_pixels(second).values()) >= MIN_ARM_PIXELS  # still drawn
+
+
+def test_a_urdf_robot_drawn_with_its_meshes_shows_and_moves_in_the_viewer(urdf_viewer_page, urdf_plans):
+    viewer, page, empty = urdf_viewer_page
+    req, out = urdf_plans["meshes"]
+    _show(viewer, page, req, out, "m" * 32)
+    deadline = time.monotonic() + 30
+    while True:  # the capsule robot hidden, the meshes drawn: the view differs from the empty scene
+        first = crop(screenshot(page, "urdf-meshes-1"))
+        drawn = changed_fraction(empty, first)
+        if (drawn >= 0.01 and sum(link_colour_pixels(first).values()) < 50) or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    print(f"meshes: {drawn:.4f} of the 3D view differs from the empty scene")
+    assert drawn >= 0.01
+    assert sum(link_colour_pixels(first).values()) < 50  # UR5's grey meshes, not the capsules
+    time.sleep(1.0)
+    second = crop(screenshot(page, "urdf-meshes-2"))
+    moved = changed_fraction(first, second)
+    print(f"meshes: {moved:.4f} of the 3D view changed in 1 s")
+    assert moved >= MIN_MOTION
