@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import viser
 
-from planner.robots import get_robot, robot_from_urdf
+from planner.robots import get_robot, robot_from_urdf, robot_names
 from tests.helpers.viewer_robots import (
     HOSTILE_MESHES,
     IMG,
@@ -153,6 +153,14 @@ def _flange_at(plan, k: int) -> np.ndarray:
 
     t = np.linspace(0.0, plan.total_time, k)
     return flange_positions(plan.robot, np.array([plan.q(ti) for ti in t]))
+
+
+@pytest.mark.parametrize("name", [n for n in robot_names() if n != "puma600"])
+def test_every_built_in_arm_is_drawn_with_all_its_meshes(name, scene):
+    view = RobotView(scene, name)
+    assert view.mode == "urdf" and view.urdf is not None
+    assert view.refused == () and view.capsule_bodies == 0  # every package:// name resolved
+    assert np.isfinite(view.lift) and abs(view.lift) < 0.5
 
 
 def test_a_built_in_arm_with_meshes_is_drawn_and_posed(scene):
@@ -300,3 +308,25 @@ async def test_a_urdf_robot_posted_to_the_service_reaches_the_viewer_and_its_ani
         page = await client.get(f"/plans/{plan_id}/animation.html")
         assert page.status_code == 200 and "__VISER_EMBED_DATA__" in page.text
         assert SCRIPT not in page.text and "&lt;script&gt;alert(1)&lt;/script&gt;" in page.text
+
+
+def test_a_robot_without_a_urdf_for_the_viewer_is_drawn_on_its_pinocchio_joints(meshed, scene):
+    """Without XML the viewer can read (here: a copy of the robot without it), the capsules
+    hang on the joints of the planner's own model and follow the plan all the same."""
+    from dataclasses import replace
+
+    from planner.robots import register
+
+    req, out = meshed
+    info = get_robot(req.robot_key)
+    key = info.key + "-without-xml"
+    register(replace(info, key=key, urdf=replace(info.urdf, key=key, safe_xml="")))
+    plan = load_plan(out, req, robot=key)
+    view = RobotView(scene, key)
+    assert view.mode == "pinocchio" and view.capsule_bodies == 4  # the universe and the three joints
+    before = view.capsule_positions()
+    for t, expected in zip(np.linspace(0.0, plan.total_time, 5), _flange_at(plan, 5)):
+        view.set_q(plan.joint_names, plan.q(t))
+        np.testing.assert_allclose(view.link_position(info.flange), expected, atol=1e-9)
+    moved = np.linalg.norm(view.capsule_positions() - before, axis=1)
+    assert moved[0] < 1e-12 and moved[1] < 1e-9 and (moved[2:] > 0.01).all(), moved
