@@ -14,7 +14,7 @@
 
 The names of a request's links and joints never reach the scene: the viewer's copy of the
 URDF calls them ``link0``, ``joint0``, ... (the GUI escapes the names it shows; see
-viewer.text). Each robot hangs under its own root frame, lifted so that its lowest
+:mod:`viewer.text`). Each robot hangs under its own root frame, lifted so that its lowest
 part stands on the grid (z = 0); the same lift is applied to the flange positions of the plans.
 """
 

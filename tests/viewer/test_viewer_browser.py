@@ -37,7 +37,7 @@ from tests.helpers.browser import (
     wait_for_the_arm,
     wait_for_viser,
 )
-from tests.helpers.viewer_robots import HOSTILE_MESHES, body, three_joint_urdf, verified
+from tests.helpers.viewer_robots import HOSTILE_MESHES, IMG, SCRIPT, body, three_joint_urdf, verified
 from viewer import PlanViewer
 
 MIN_MOTION = 0.002  # share of the crop's pixels that change in 1.5 s while the arm moves
@@ -224,8 +224,10 @@ def _region(mask: np.ndarray, pad: int = 5) -> tuple[slice, slice]:
 @pytest.fixture(scope="module")
 def urdf_plans():
     """The 3-joint URDF robot, planned and verified: with meshes that resolve, and with
-    meshes at /etc/passwd (drawn with capsules, in orange and blue)."""
-    return {"capsules": verified(body(three_joint_urdf(HOSTILE_MESHES))), "meshes": verified(body(three_joint_urdf()))}
+    meshes at /etc/passwd (drawn with capsules, in orange and blue), its robot, flange link
+    and prismatic joint named as markup."""
+    hostile = three_joint_urdf(HOSTILE_MESHES, robot=SCRIPT, tip=SCRIPT, joint3=IMG)
+    return {"capsules": verified(body(hostile, ("j_rev", "j_cont", IMG))), "meshes": verified(body(three_joint_urdf()))}
 
 
 @pytest.fixture(scope="module")
@@ -233,6 +235,8 @@ def urdf_viewer_page(browser):
     """A viewer that starts with an empty scene (no robot), in the browser."""
     viewer = PlanViewer(port=0, robot=None, fps=20)
     page = browser.new_page(viewport=VIEWPORT)
+    page.dialogs = []  # an alert() of a name run as script would land here
+    page.on("dialog", lambda d: (page.dialogs.append(d.message), d.dismiss()))
     try:
         page.goto(f"http://127.0.0.1:{viewer.port}/")
         wait_for_viser(page)
@@ -265,6 +269,24 @@ def test_a_urdf_robot_drawn_with_capsules_shows_and_moves_in_the_viewer(urdf_vie
     print(f"capsules: {moved:.4f} of the 3D view changed in 1 s")
     assert moved >= MIN_MOTION
     assert sum(link_colour_pixels(second).values()) >= MIN_ARM_PIXELS  # still drawn
+
+
+def test_the_urdfs_names_show_as_text_in_the_viewer(urdf_viewer_page):
+    viewer, page, _ = urdf_viewer_page
+    assert viewer.current is not None and viewer.current.plan_id == "c" * 32
+    assert page.get_by_text(SCRIPT).first.is_visible()  # the summary's markdown shows it as text
+    assert page.locator("img[src=x]").count() == 0 and page.dialogs == []
+    assert page.evaluate("() => [...document.scripts].some(s => s.textContent.includes('alert(1)'))") is False
+
+
+def test_the_profiles_of_a_urdf_robot_show_metres_and_cope_with_an_unbounded_joint(urdf_viewer_page):
+    viewer, page, _ = urdf_viewer_page
+    viewer.gui_joint.value = "j_cont"  # continuous: no position bounds
+    page.get_by_text("position (deg) · j_cont").first.wait_for(timeout=10_000)
+    viewer.gui_joint.value = viewer.gui_joint.options[2]  # prismatic, in metres in a deg plan
+    page.get_by_text("velocity (m/s) · &lt;img src=x onerror=alert(2)&gt;").first.wait_for(timeout=10_000)
+    assert page.dialogs == []
+    screenshot(page, "urdf-profiles")
 
 
 def test_a_urdf_robot_drawn_with_its_meshes_shows_and_moves_in_the_viewer(urdf_viewer_page, urdf_plans):
