@@ -308,3 +308,30 @@ def test_a_urdf_robot_drawn_with_its_meshes_shows_and_moves_in_the_viewer(urdf_v
     moved = changed_fraction(first, second)
     print(f"meshes: {moved:.4f} of the 3D view changed in 1 s")
     assert moved >= MIN_MOTION
+
+
+def test_the_offline_html_of_a_urdf_robot_plays_from_a_file_url(urdf_plans, browser):
+    from viewer import export_html, load_plan
+
+    req, out = urdf_plans["capsules"]
+    ARTIFACTS.mkdir(exist_ok=True)
+    path = ARTIFACTS / "urdf_animation.html"
+    path.write_text(export_html(load_plan(out, req, plan_id="a" * 32)))
+    page = browser.new_page(viewport=VIEWPORT)
+    requests = []
+    page.on("request", lambda r: requests.append(r.url))
+    try:
+        page.goto(path.resolve().as_uri())
+        page.wait_for_selector("canvas", timeout=60_000)
+        assert page.get_by_text("WebGL unavailable").count() == 0, "the browser has no WebGL"
+        assert page.title().startswith(f"ocqs · {SCRIPT} · flange {SCRIPT}")  # the escaped title, read as text
+        first, colours = wait_for_the_arm(page, "urdf-export-1")
+        assert shows_the_arm(colours, total=300, colours=2, each=30), colours
+        time.sleep(1.0)
+        second = crop(screenshot(page, "urdf-export-2"))
+    finally:
+        page.close()
+    moved = changed_fraction(first, second)
+    print(f"urdf export: {moved:.4f} of the 3D view changed in 1 s")
+    assert moved >= MIN_MOTION
+    assert all(u.startswith(("file:", "data:", "blob:")) for u in requests), [u for u in requests if "http" in u]
