@@ -19,11 +19,13 @@ RUN mkdir -p /home/ocqs/.local/share/ocqs && chown -R ocqs:ocqs /home/ocqs/.loca
 
 WORKDIR /app
 
-# Dependencies first, from pyproject.toml alone: this layer is rebuilt only when it changes.
-COPY pyproject.toml ./
-# (the runtime dependencies and the "refine" extra, so that requests may ask for refinement)
+# Dependencies first, from pyproject.toml and requirements.lock alone: this layer is rebuilt
+# only when they change. The runtime dependencies and the "refine" extra (so that requests
+# may ask for refinement), each at the exact version of the lock: the lock is the constraint
+# (-c), so the image gets the lock's versions without the test, bench and ray extras it also pins.
+COPY pyproject.toml requirements.lock ./
 RUN python -c "import tomllib; p = tomllib.load(open('pyproject.toml', 'rb'))['project']; print('\n'.join(p['dependencies'] + p['optional-dependencies']['refine']))" > requirements.txt \
- && pip install -r requirements.txt
+ && pip install -c requirements.lock -r requirements.txt
 
 # Then the code, installed without its dependencies (already there).
 COPY . .

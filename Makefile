@@ -6,17 +6,22 @@ PYTHON      ?= python3
 VENV        := .venv
 BIN         := $(VENV)/bin
 EXTRAS      := test,bench,refine,ray
-# Rebuilt whenever pyproject.toml (or this file) is newer than it: the install re-runs then.
+# Rebuilt whenever pyproject.toml, requirements.lock (or this file) is newer than it: the install re-runs then.
 STAMP       := $(VENV)/.installed
 CHROMIUM    := /usr/bin/chromium
 REDIS       := /usr/bin/redis-server
 PYTEST_ARGS ?=
+PIP_TOOLS   := pip-tools==7.6.2
+LOCK_ARGS   ?=
 
-.PHONY: run test lint venv chromium redis clean
+.PHONY: run test lint venv chromium redis lock lock-check clean
 
-$(STAMP): pyproject.toml Makefile
+# The exact versions of requirements.lock (every dependency and the extras in EXTRAS), then
+# the package itself without resolving anything again.
+$(STAMP): pyproject.toml requirements.lock Makefile
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --editable '.[$(EXTRAS)]'
+	$(BIN)/python -m pip install --quiet -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps --editable .
 	@touch $(STAMP)
 
 venv: $(STAMP)
@@ -54,13 +59,26 @@ redis:
 	  exit 1; \
 	fi
 
+# requirements.lock: the exact versions every install uses (make, the Dockerfile). Refresh it
+# after changing a dependency in pyproject.toml: `make lock` (the fewest changes that satisfy
+# it; `make lock LOCK_ARGS=--upgrade` moves every pin to the newest allowed), then commit it.
+lock:
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	@$(BIN)/python -m pip install --quiet '$(PIP_TOOLS)'
+	$(BIN)/pip-compile --quiet --strip-extras --no-emit-index-url --no-emit-find-links \
+	  --extra $(EXTRAS) $(LOCK_ARGS) --output-file requirements.lock pyproject.toml
+
+# make test fails, saying so, when pyproject.toml asks for what the lock does not pin.
+lock-check: $(STAMP)
+	@$(BIN)/python scripts/check_lock.py
+
 # The architecture's contracts (import-linter, pyproject.toml) and the linter (ruff).
 lint: $(STAMP)
 	$(BIN)/lint-imports
 	$(BIN)/ruff check .
 
 # pytest exits 5 when it collected no test: that is a failure here, never a silent pass.
-test: $(STAMP) chromium redis lint
+test: lock-check $(STAMP) chromium redis lint
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5): failing"; fi; \
 	exit $$rc
