@@ -21,7 +21,7 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from . import refine as refinement
-from .checks.bounds import synchronised_lower_bound, va_lower_bound, vaj_lower_bound
+from .checks.bounds import synchronised_lower_bound, va_lower_bound, va_lower_bound_moving, vaj_lower_bound
 from .checks.verify import Verification, verify
 from .connections import Order, c1, c2
 from .connections.table import ConnectionTable, Timing
@@ -35,6 +35,7 @@ from .ocqs.search import Fitter, SearchStats, run_search
 from .ocqs.selection import FLYING, flying_pairs, select_pairs
 from .problem import Problem
 from .refine import RefineReport, refine_plan
+from .tolerances import excursion
 from .trajectory import KIND_NAMES, Trajectory, assemble_kernel
 from .units import Scales, representable, rounded_input, stop_and_go_time
 
@@ -195,6 +196,15 @@ def plan(problem: Problem) -> Plan:
         scales = Scales.of(inner, stop_and_go_time(inner.via_points, lim.velocity, lim.acceleration, lim.jerk))
         work = inner if scales.identity else scales.problem(inner)
         return _judged(_plan_within_resolution(work, t_start), scales, problem, t_start)
+    except InfeasibleProblem as exc:
+        # a moving boundary state with no connection to the rest (it cannot brake, or keep
+        # its velocity limit, or stay within the bounds): the state is what is refused
+        last = len(_merge_repeated(problem.via_points)[0]) - 2
+        if problem.moving_ends and exc.via_point in (0, last):
+            end = "start" if exc.via_point == 0 and np.any(problem.start_velocity) | np.any(
+                problem.start_acceleration) else "end"
+            raise InvalidProblem(f"no plan leaves this state within the limits: {exc}", field=f"{end}_state") from None
+        raise
     except PlannerError:
         raise
     except Exception as exc:  # a bug: named, logged and answered as an error of the planner
@@ -233,6 +243,14 @@ def lower_bounds(problem: Problem) -> np.ndarray:
 def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     """The per-joint bounds, the synchronised bound (constrained mode: every joint passes
     via-point i at one instant; None in unconstrained mode) and the best of them."""
+    if problem.moving_ends:
+        # from and to a moving state: the v+a bound with the boundary velocities (valid in C2
+        # too, whose plans keep the same V and A); the jerk-aware and synchronised bounds
+        # assume rest at both ends
+        lim = problem.limits
+        per_joint = va_lower_bound_moving(problem.via_points, lim.velocity, lim.acceleration,
+                                          problem.start_velocity, problem.end_velocity, excursion(problem))
+        return per_joint, None, float(per_joint.max())
     per_joint = lower_bounds(problem)
     sync = None
     if problem.mode == "constrained":
@@ -281,7 +299,8 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     else:
         intervals = assumed_intervals(via, V, A, J)
         assumed = float(intervals.sum())
-    fitter = Fitter(via, intervals, V, A, J, lim.lower, lim.upper)
+    fitter = Fitter(via, intervals, V, A, J, lim.lower, lim.upper, start=(problem.start_velocity,
+                    problem.start_acceleration), end=(problem.end_velocity, problem.end_acceleration))
     s = problem.search
     # Unconstrained mode also tries the pairs the constrained search found: with the same
     # pairs the unconstrained total is never above the constrained one, so the better of
@@ -294,6 +313,8 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
             pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
             if cont.choose_pairs is not None:
                 pairs = cont.choose_pairs(fitter, pairs, problem, search_mode)
+            if fitter.moving.any():  # the boundary states stay the first and last pairs
+                pairs = pairs.select(fitter.moving, fitter.stops)
             pairs, timing, conns = compensate(cont.connections, fitter, pairs, problem.mode)
         except InfeasibleProblem as exc:
             # A kinematic problem is never refused: stopping at every via-point solves it

@@ -16,6 +16,7 @@ from .errors import InvalidProblem
 MODES = ("constrained", "unconstrained")
 TINY_MOVE = 1e-290  # a move between via-points below this (near the subnormal range) is refused
 CONTINUITIES = ("C1", "C2")
+TINY_STATE = 1e-100  # a boundary velocity or acceleration below this fraction of its limit is refused
 
 
 def _vector(value, name: str, N: int, positive: bool = False, allow_inf: bool = False) -> np.ndarray:
@@ -66,6 +67,13 @@ class Problem:
     payload: bool = False  # the report's "6 (loaded)" link data
     torque_rate: float = 1000.0  # Hz at which the torque is computed and checked
     refine: bool = False  # improve OCQS's plan towards the optimum (planner.refine)
+    # The state at the first and the last via-point (N,) each, rad/s and rad/s^2; None: at
+    # rest. In C1 the accelerations are not honoured (the acceleration may jump where pieces
+    # meet, at t = 0 and T too): only the velocities are.
+    start_velocity: np.ndarray | None = None
+    start_acceleration: np.ndarray | None = None
+    end_velocity: np.ndarray | None = None
+    end_acceleration: np.ndarray | None = None
 
     def __post_init__(self):
         try:
@@ -124,10 +132,66 @@ class Problem:
                 raise InvalidProblem("the dynamics need torque limits", field="limits.torque")
             if not (np.isfinite(self.torque_rate) and self.torque_rate > 0):
                 raise InvalidProblem("must be positive", field="torque_rate")
+        self._boundary_states(N)
         if self.joint_names is None:
             self.joint_names = [f"joint{j + 1}" for j in range(N)]
         elif len(self.joint_names) != N:
             raise InvalidProblem(f"must name {N} joints", field="joint_names")
+
+    def _boundary_states(self, N: int) -> None:
+        """The start and end states: finite, within V and A, in C2 able to keep |v| <= V under
+        J (an acceleration pushing the velocity outward is brought to zero at the jerk limit
+        first), and able to stop before a position bound (C1's braking distance v^2 / 2A,
+        which no plan can beat)."""
+        lim = self.limits
+        for end in ("start", "end"):
+            for kind, L in (("velocity", lim.velocity), ("acceleration", lim.acceleration)):
+                name = f"{end}_{kind}"
+                x = getattr(self, name)
+                x = np.zeros(N) if x is None else _vector(x, f"{end}_state.{kind}", N)
+                tiny = np.flatnonzero((x != 0) & (np.abs(x) < TINY_STATE * L))
+                if len(tiny):
+                    j = int(tiny[0])
+                    raise InvalidProblem(f"joint {j}: {x[j]:.3g} is below {TINY_STATE:g} of the joint's {kind} limit: "
+                                         f"no plan can resolve it (the distance it carries underflows); make it 0",
+                                         field=f"{end}_state.{kind}")
+                over = np.flatnonzero(np.abs(x) > L * (1.0 + 1e-9))
+                if len(over):
+                    j = int(over[0])
+                    raise InvalidProblem(f"joint {j}: |{x[j]:.6g}| is above the joint's {kind} limit {L[j]:.6g}",
+                                         field=f"{end}_state.{kind}")
+                setattr(self, name, np.clip(x, -L, L))  # a state on its limit stays on the planner's (rounded) one
+        via = self.via_points
+        for end, v, a, p, sgn in (("start", self.start_velocity, self.start_acceleration, via[0], 1.0),
+                                  ("end", self.end_velocity, self.end_acceleration, via[-1], -1.0)):
+            if self.continuity == "C2":
+                # the velocity the acceleration carries it to before it is zero (time-reversed at the end)
+                peak = v + sgn * a * np.abs(a) / (2.0 * lim.jerk)
+                over = np.flatnonzero(np.abs(peak) > lim.velocity * (1.0 + 1e-9))
+                if len(over):
+                    j = int(over[0])
+                    raise InvalidProblem(f"joint {j}: with acceleration {a[j]:.6g} the velocity {v[j]:.6g} passes the "
+                                         f"limit {lim.velocity[j]:.6g} under the jerk limit (it reaches "
+                                         f"{peak[j]:.6g})", field=f"{end}_state.acceleration")
+            stop = p + sgn * v * np.abs(v) / (2.0 * lim.acceleration)
+            out = np.flatnonzero((stop < lim.lower) | (stop > lim.upper))
+            if len(out):
+                j = int(out[0])
+                what = "cannot stop before" if end == "start" else "cannot come from inside"
+                raise InvalidProblem(f"joint {j}: at velocity {v[j]:.6g} it {what} a position bound under its "
+                                     f"acceleration limit (it needs {stop[j]:.6g})", field=f"{end}_state.velocity")
+        if self.refine and self.moving_ends:
+            raise InvalidProblem("refine from or to a moving state is not built yet: leave refine out (the OCQS plan "
+                                 "honours the states)", field="refine")
+        if self.mode == "unconstrained" and np.any(self.end_velocity):
+            raise InvalidProblem("a moving end state in unconstrained mode is not built yet (a joint that finishes "
+                                 "early waits at rest there); use constrained mode", field="end_state")
+
+    @property
+    def moving_ends(self) -> bool:
+        """Whether a boundary state is not rest."""
+        return bool(np.any(self.start_velocity) or np.any(self.end_velocity) or np.any(self.start_acceleration)
+                    or np.any(self.end_acceleration))
 
     @property
     def n(self) -> int:

@@ -25,11 +25,34 @@ POS_RTOL = 1e-9
 POS_ULPS = 16
 
 
-def position_tolerance(via) -> np.ndarray:
+def position_tolerance(via, excursion=None) -> np.ndarray:
     """Per joint, how far a verified plan may miss a via-point or pass a bound: POS_RTOL of
-    the joint's range of motion plus POS_ULPS ulps of its largest |via value|."""
+    the joint's range of motion plus POS_ULPS ulps of its largest |via value|. The range is
+    the via-points' plus ``excursion`` (N,): how far the problem's boundary states carry a
+    joint beyond them (v^2 / 2A at each moving end; a joint whose via values are all equal
+    still moves when it starts moving)."""
     via = np.asarray(via, float)
-    return POS_RTOL * np.ptp(via, axis=0) + POS_ULPS * np.spacing(np.abs(via).max(axis=0))
+    extra = 0.0 if excursion is None else np.asarray(excursion, float)
+    return POS_RTOL * (np.ptp(via, axis=0) + extra) + POS_ULPS * np.spacing(np.abs(via).max(axis=0) + extra)
+
+
+def state_excursion(v, a, A, J) -> np.ndarray:
+    """The order of how far a state (v, a) carries a joint while the limits bring it to rest:
+    the velocity it reaches, w = |v| + a^2 / 2J, braked at A (w^2 / 2A), plus what the
+    acceleration adds meanwhile (|v| |a| / J + |a|^3 / J^2)."""
+    v, a = np.abs(np.asarray(v, float)), np.abs(np.asarray(a, float))
+    w = v + a * a / (2.0 * J)
+    return w * w / (2.0 * A) + v * a / J + a ** 3 / (J * J)
+
+
+def excursion(problem) -> np.ndarray | None:
+    """How far a problem's boundary states carry its joints (:func:`state_excursion` at
+    each end), or None at rest."""
+    if not problem.moving_ends:
+        return None
+    lim = problem.limits
+    return (state_excursion(problem.start_velocity, problem.start_acceleration, lim.acceleration, lim.jerk)
+            + state_excursion(problem.end_velocity, problem.end_acceleration, lim.acceleration, lim.jerk))
 
 
 def bounds_tolerance(via, lower, upper) -> np.ndarray:

@@ -24,6 +24,7 @@ import numpy as np
 
 from .checks.bounds import rest_to_rest_time
 from .problem import Problem, SearchOptions
+from .tolerances import excursion
 from .trajectory import Trajectory
 
 RANGE_KEPT = (2.0 ** -6, 2.0 ** 6)  # a joint's range of motion in which its positions stay as they are
@@ -55,7 +56,8 @@ class Scales:
         if problem.dynamics:
             return cls(np.ones(problem.N), 1.0)
         via = problem.via_points
-        R = np.ptp(via, axis=0)
+        ex = excursion(problem)  # a moving boundary state carries a joint beyond its via range
+        R = np.ptp(via, axis=0) + (0.0 if ex is None else ex)
         s = np.array([_pow2(r) if r > 0 and not (RANGE_KEPT[0] <= r <= RANGE_KEPT[1]) else 1.0 for r in R])
         T = float(time_estimate)
         tau = _pow2(T) if np.isfinite(T) and T > 0 and not (TIME_KEPT[0] <= T <= TIME_KEPT[1]) else 1.0
@@ -77,8 +79,10 @@ class Scales:
         search = SearchOptions(p.search.enabled, theta, p.search.tol / tau)
         via = (p.via_points - o) / s
         via = np.clip(via, limits.lower, limits.upper)  # a via-point on a bound stays on it after the offset
+        states = {f"{end}_{kind}": getattr(p, f"{end}_{kind}") * (tau ** k / s)
+                  for end in ("start", "end") for kind, k in (("velocity", 1), ("acceleration", 2))}
         return replace(p, via_points=via, limits=limits, search=search,
-                       intervals=None if p.intervals is None else p.intervals / tau)
+                       intervals=None if p.intervals is None else p.intervals / tau, **states)
 
     def trajectory(self, traj: Trajectory) -> Trajectory:
         """A trajectory of the scaled problem in the original units."""

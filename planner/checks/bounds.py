@@ -82,6 +82,65 @@ def va_lower_bound(via: np.ndarray, vlim, alim) -> np.ndarray:
 
 
 
+def _min_time_between(lo, hi, va, vb, V, A):
+    """The shortest time from velocity va to vb under |v| <= V, |a| <= A over any
+    displacement D in [lo, hi] (lo may be -inf, hi inf): the double integrator's minimum
+    time T*(D) is smallest at D0, the single ramp's displacement (va + vb) |vb - va| / 2A,
+    and grows away from it on both sides, so the minimum over an interval is at D0 clipped
+    into it (docs/ALGORITHM.md, "Lower bound", moving ends)."""
+    from ..connections.c1 import min_time
+
+    D0 = 0.5 * (va + vb) * abs(vb - va) / A
+    D = min(max(D0, lo), hi)
+    return float(min_time(0.0, va, D, vb, V, A))
+
+
+def va_lower_bound_moving(via: np.ndarray, vlim, alim, v_start, v_end, excursion=None) -> np.ndarray:
+    """:func:`va_lower_bound` for a plan that starts with velocity v_start and ends with
+    v_end (N,) each: the first stretch from the start state to rest at the first reversal
+    (or to the end state when there is none), the last from rest to the end state, each at
+    least the double integrator's minimum time over the displacements a verified plan can
+    have; the stretches between reversals rest to rest as before. A verified plan's boundary
+    velocity is off by up to JUMP_RTOL V: a ramp of tau = delta / A to the exact state, which
+    moves at most V tau, is added to it, so the bound is lowered by tau and the displacement
+    widened by V tau (the proof in docs/ALGORITHM.md). ``excursion``: the problem's, for
+    the verifier's via tolerance (planner.tolerances.excursion)."""
+    from .verify import JUMP_RTOL
+
+    via = np.asarray(via, float)
+    # the verifier's via tolerance for a problem with these boundary velocities
+    slack = 2.0 * position_tolerance(via, excursion)
+    out = np.zeros(via.shape[1])
+    for j in range(via.shape[1]):
+        V, A = float(vlim[j]), float(alim[j])
+        v0, v1 = float(v_start[j]), float(v_end[j])
+        tau0 = (JUMP_RTOL * V + 2e-9 * abs(v0)) / A
+        tau1 = (JUMP_RTOL * V + 2e-9 * abs(v1)) / A
+        e = turning_values(via[:, j], slack[j])
+        if len(e) < 2:
+            e = np.array([via[0, j], via[-1, j]])
+        s = slack[j]
+        if len(e) == 2:  # one monotone move, or none: start state to end state
+            D = e[1] - e[0]
+            w = s + V * (tau0 + tau1)
+            out[j] = max(_min_time_between(D - w, D + w, v0, v1, V, A) - tau0 - tau1, 0.0)
+            continue
+        first, last = e[1] - e[0], e[-1] - e[-2]
+        # the first stretch goes at least |first| - s its way and ends at rest (beyond the reversal)
+        if first >= 0:
+            t0 = _min_time_between(first - s - V * tau0, np.inf, v0, 0.0, V, A)
+        else:
+            t0 = _min_time_between(-np.inf, first + s + V * tau0, v0, 0.0, V, A)
+        if last >= 0:
+            t1 = _min_time_between(last - s - V * tau1, np.inf, 0.0, v1, V, A)
+        else:
+            t1 = _min_time_between(-np.inf, last + s + V * tau1, 0.0, v1, V, A)
+        d = np.maximum(np.abs(np.diff(e[1:-1])) - s, 0.0)
+        middle = float(rest_to_rest_time(d, V, A).sum()) if len(d) else 0.0
+        out[j] = max(t0 - tau0, 0.0) + middle + max(t1 - tau1, 0.0)
+    return out * (1.0 - MARGIN)
+
+
 def _rise_from_rest(w):
     """Duration and displacement of the fastest rise from rest (v = a = 0) to v = w with
     a = 0, in units A = J = 1: a ramps up at J, holds A, ramps down at J (S-curve)."""

@@ -6,7 +6,8 @@ its velocity, velocity extrema at the vertex, acceleration at the piece ends, je
 constant), so nothing between samples can hide.
 
 Checked: finite coefficients; coverage of [0, T] without gaps or overlaps for every joint;
-C0 and C1 continuity at every junction; start and end at rest; |v|, |a| and |jerk| within
+C0 and C1 continuity at every junction; the start and end states (rest unless the problem
+gives them); |v|, |a| and |jerk| within
 limits (jerk inside every piece: the acceleration may jump where pieces meet, as the
 report's section IV allows; the jumps are measured and reported); in C2 mode, no
 acceleration jump and zero acceleration at the start and the end; via-points passed at the
@@ -27,7 +28,7 @@ from pydantic.dataclasses import dataclass
 
 from .. import poly
 from ..problem import Problem
-from ..tolerances import POS_RTOL, POS_ULPS, position_tolerance
+from ..tolerances import POS_RTOL, POS_ULPS, excursion, position_tolerance
 from ..trajectory import Trajectory
 
 # Floats carry about 16 digits (eps = 2.2e-16). Each tolerance sits orders of magnitude
@@ -120,6 +121,11 @@ def _ulp(x) -> float:
     return float(np.spacing(abs(float(x))))
 
 
+def _state(x, j: int) -> float:
+    """Joint j's boundary value (0: at rest, and for a problem without boundary states)."""
+    return 0.0 if x is None else float(x[j])
+
+
 def _where(b, k) -> str:
     return f"t = {b[k]:.6g}"
 
@@ -138,8 +144,9 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
     T = traj.total_time
     t_tol = TIME_RTOL * T
     via = np.asarray(problem.via_points, float)
-    R = via.max(axis=0) - via.min(axis=0)  # range of motion per joint
-    p_tol = position_tolerance(via)
+    ex = excursion(problem)  # how far moving boundary states carry the joints (None at rest)
+    R = via.max(axis=0) - via.min(axis=0) + (0.0 if ex is None else ex)  # range of motion per joint
+    p_tol = position_tolerance(via, ex)
     c2 = problem.continuity == "C2"
     ratios = {"velocity": [], "acceleration": [], "jerk": []}
     acc_jump, pos_jump, vel_jump = [], 0.0, 0.0
@@ -183,17 +190,25 @@ def verify(traj: Trajectory, problem: Problem) -> Verification:
                             f"at {_where(b, k)}")
         else:
             acc_jump.append(0.0)
-        # rest at both ends (C2: zero acceleration too)
+        # the boundary states: the problem's (rest unless given; C2: the acceleration too)
         v0, v1 = poly.derivative(c[0], 0.0, 1), poly.derivative(c[-1], dur[-1], 1)
-        for v, t in ((v0, 0.0), (v1, b[-1])):
-            if not abs(v) <= JUMP_RTOL * V:
+        want_v = (_state(problem.start_velocity, j), _state(problem.end_velocity, j))
+        for v, w, t in ((v0, want_v[0], 0.0), (v1, want_v[1], b[-1])):
+            if not abs(v - w) <= JUMP_RTOL * V and w == 0.0:
                 viol.append(f"{who}: not at rest at t = {t:.6g} (v = {v:.3g}, {abs(v) / V:.3g} x its limit)")
+            elif not abs(v - w) <= JUMP_RTOL * V:
+                viol.append(f"{who}: not at its boundary velocity {w:.6g} at t = {t:.6g} (v = {v:.3g}, off by "
+                            f"{abs(v - w) / V:.3g} x its limit)")
         if c2:
             a0, a1 = poly.derivative(c[0], 0.0, 2), poly.derivative(c[-1], dur[-1], 2)
-            for a, t in ((a0, 0.0), (a1, b[-1])):
-                if not abs(a) <= JUMP_RTOL * A:
+            want_a = (_state(problem.start_acceleration, j), _state(problem.end_acceleration, j))
+            for a, w, t in ((a0, want_a[0], 0.0), (a1, want_a[1], b[-1])):
+                if not abs(a - w) <= JUMP_RTOL * A and w == 0.0:
                     viol.append(f"{who}: C2: acceleration {a:.3g} ({abs(a) / A:.3g} x its limit) at t = {t:.6g}, "
                                 f"not zero at the start or the end")
+                elif not abs(a - w) <= JUMP_RTOL * A:
+                    viol.append(f"{who}: C2: acceleration {a:.3g} at t = {t:.6g} is off its boundary value {w:.3g} "
+                                f"by {abs(a - w) / A:.3g} x its limit")
         # limits, exact per piece
         for k, d, L in (("velocity", 1, V), ("acceleration", 2, A), ("jerk", 3, J)):
             lo, hi = poly.range_of(c, 0.0, dur, d)

@@ -49,7 +49,7 @@ def compensate(order: Order, fitter: Fitter, pairs: PairSet, mode: str,
         except NoConnection as exc:  # the pairs at both ends stop instead
             k, j = exc.where
             if pairs.stop[k, j] and pairs.stop[k + 1, j]:
-                raise InfeasibleProblem(f"{exc} (between via-points {k} and {k + 1})") from None
+                raise InfeasibleProblem(f"{exc} (between via-points {k} and {k + 1})", joint=j, via_point=k) from None
             pairs = pairs.select(_both_ends([(k, j)], pairs.dA.shape), fitter.stops)
             timing = None
             continue
@@ -59,7 +59,7 @@ def compensate(order: Order, fitter: Fitter, pairs: PairSet, mode: str,
         if all(pairs.stop[k, j] and pairs.stop[k + 1, j] for k, j in bad):
             k, j = bad[0]
             raise InfeasibleProblem(f"joint {j}: even at rest on both via-points the connection between via-points "
-                                    f"{k} and {k + 1} leaves the position bounds")
+                                    f"{k} and {k + 1} leaves the position bounds", joint=j, via_point=k)
         pairs = pairs.select(_both_ends(bad, pairs.dA.shape), fitter.stops)
     if timing is None:
         raise InfeasibleProblem("no synchronised connections were found")

@@ -60,17 +60,26 @@ class PairSet:
         return PairSet(**out)
 
 
-def stop_pairs(via: np.ndarray) -> PairSet:
+def stop_pairs(via: np.ndarray, start=None, end=None) -> PairSet:
     """Pairs that stop on their via-point: both intervals vanished, at rest.
 
     They are always feasible, so they are the fallback wherever a fitted pair is not
     (position bounds) and a candidate of the search (docs/ALGORITHM.md, "Stop pairs").
+    With ``start`` / ``end`` = (velocity (N,), acceleration (N,)), the first / last pair is
+    the boundary state instead: no duration, on its via-point with that velocity and
+    acceleration (docs/ALGORITHM.md, "A moving start or end").
     """
     via = np.asarray(via, float)
     z = np.zeros_like(via)
     c = np.zeros(via.shape + (4,))
     c[..., 0] = via
-    return PairSet(c, z, c.copy(), z.copy(), via, z, via.copy(), z.copy(), via.copy(), via.copy(),
+    v = z.copy()
+    for row, state in ((0, start), (-1, end)):
+        if state is not None:
+            v[row] = state[0]
+            c[row, :, 1] = state[0]
+            c[row, :, 2] = 0.5 * np.asarray(state[1], float)
+    return PairSet(c, z, c.copy(), z.copy(), via, v, via.copy(), v.copy(), via.copy(), via.copy(),
                    np.full(via.shape, 2), np.ones(via.shape, bool))
 
 

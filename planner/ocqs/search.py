@@ -22,7 +22,7 @@ All joints are searched at once (columns of one spline solve) with their own pha
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numba import njit
@@ -49,7 +49,7 @@ class SearchStats:
 class Fitter:
     """The layout of one problem: knot times, base knots, limits, one spline matrix."""
 
-    def __init__(self, via, intervals, vlim, alim, jlim, lower, upper):
+    def __init__(self, via, intervals, vlim, alim, jlim, lower, upper, start=None, end=None):
         self.via = np.asarray(via, float)
         self.n, self.N = self.via.shape
         self.t = knot_times(intervals)
@@ -62,7 +62,14 @@ class Fitter:
         n = self.n
         self.left = 3 * np.arange(n)  # left outer knot of pair k (k >= 1)
         self.right = 3 * np.arange(n) + 2  # right outer knot of pair k (k <= n-2)
-        self.stops = stop_pairs(self.via)
+        # A moving start or end: the first or last pair is the boundary state (no duration),
+        # for the joints whose state is not rest; the others keep the fitted pairs.
+        self.start, self.end = start, end
+        self.stops = stop_pairs(self.via, start, end)
+        self.moving = np.zeros((self.n, self.N), bool)
+        for row, state in ((0, start), (self.n - 1, end)):
+            if state is not None:
+                self.moving[row] = (np.asarray(state[0]) != 0) | (np.asarray(state[1]) != 0)
         st = self.stops
         self.stop6 = np.stack([st.dA, st.dB, st.p_start, st.v_start, st.p_end, st.v_end])
 
@@ -82,6 +89,11 @@ class Fitter:
         pc = pair_coeffs(th, M, self.h, rows)
         pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
                                    hi, self.via[:, cols], need, self.bounds_tol[cols])
+        moving = self.moving[rows][:, cols]
+        if moving.any():
+            st = self.stops
+            boundary = PairSet(*(getattr(st, f.name)[rows][:, cols] for f in fields(PairSet)))
+            pairs = pairs.select(moving, boundary)
         return pairs
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:

@@ -64,6 +64,15 @@ class UrdfRobotModel(BaseModel):
                                       "has_position_limits, min_/max_position (SI units)")
 
 
+class StateModel(BaseModel):
+    """A joint state at the first or the last via-point, in the request's units (per joint)."""
+
+    model_config = ConfigDict(extra="forbid")
+    velocity: list[Finite] | None = Field(None, description="per joint (default zeros)")
+    acceleration: list[Finite] | None = Field(None, description="per joint (default zeros); in C1 the acceleration "
+                                              "may jump at t = 0 and T as anywhere pieces meet, so only C2 honours it")
+
+
 class PayloadModel(BaseModel):
     """A rigid payload fixed to a frame of the robot (default: its flange)."""
 
@@ -138,7 +147,8 @@ class PlanRequest(BaseModel):
     units: Literal["rad", "deg"] = "rad"
     via_points: list[list[Finite]] = Field(..., max_length=MAX_VIA_POINTS)
     intervals: list[Positive] | None = None
-    limits: LimitsModel
+    limits: LimitsModel = Field(default_factory=LimitsModel, description="per joint; each may be left out where "
+                                "the robot gives it")
     mode: Literal["constrained", "unconstrained"] = "constrained"
     continuity: Literal["C1", "C2"] = "C1"
     refine: Flag = Field(False, description="improve the OCQS plan towards the time-optimal one under the same "
@@ -159,6 +169,10 @@ class PlanRequest(BaseModel):
                                "with its exact state (constrained mode only)")
     header: HeaderModel = Field(default_factory=HeaderModel, description="joint_trajectory's header (stamp 0 and "
                                 "frame_id empty by default)")
+    start_state: StateModel | None = Field(None, description="velocity and acceleration at the first via-point "
+                                           "(a robot already moving); default at rest")
+    end_state: StateModel | None = Field(None, description="velocity and acceleration at the last via-point; default "
+                                         "at rest")
     # The robot as validation resolved it (a registered name is resolved once, where the
     # caller's key is known, and planned in a worker thread later).
     _robot: RobotInfo | None = PrivateAttr(None)
@@ -240,6 +254,13 @@ class PlanRequest(BaseModel):
             raise InvalidProblem("a payload matters to the dynamics only: set dynamics true, or leave the payload out",
                                  field="payload")
         self.resolved_limits()  # every limit given by someone, none looser than the robot's
+        for end in ("start_state", "end_state"):
+            state = getattr(self, end)
+            for kind in ("velocity", "acceleration"):
+                x = None if state is None else getattr(state, kind)
+                if x is not None and len(x) != self.n_joints:
+                    raise InvalidProblem(f"needs {self.n_joints} values (one per joint), got {len(x)}",
+                                         field=f"{end}.{kind}")
         lower, upper = self.position_bounds_rad()
         f = self.unit_factors
         via = np.asarray(self.via_points, float) * f
@@ -398,7 +419,18 @@ class PlanRequest(BaseModel):
             dynamics=dynamics,
             payload=payload,
             refine=self.refine,
+            **self._states(),
         )
+
+    def _states(self) -> dict:
+        """The boundary states in SI units (None: at rest)."""
+        out = {}
+        for end in ("start", "end"):
+            state = getattr(self, f"{end}_state")
+            for kind in ("velocity", "acceleration"):
+                x = None if state is None else getattr(state, kind)
+                out[f"{end}_{kind}"] = None if x is None else np.asarray(x, float) * self.unit_factors
+        return out
 
 
 def _robot_info(robot) -> RobotInfo | None:

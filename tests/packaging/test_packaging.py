@@ -442,7 +442,8 @@ def readme_server(tmp_path_factory):
     """The service as ``ocqs serve`` runs it, on 8000 when that is free; yields its port."""
     port = 8000 if port_is_free(8000) else free_port()
     env = {k: v for k, v in os.environ.items() if not k.startswith("OCQS_")}
-    env.update(OCQS_VIEWER="false", OCQS_PORT=str(port))
+    data = tmp_path_factory.mktemp("readme-data")  # a fresh machine's: robots the README registers start anew
+    env.update(OCQS_VIEWER="false", OCQS_PORT=str(port), OCQS_DATA_DIR=str(data))
     cmd = [sys.executable, "-m", "server", "serve", "--port", str(port)]
     with running(cmd, ROOT, env, port, tmp_path_factory.mktemp("readme") / "server.log"):
         yield port

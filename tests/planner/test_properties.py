@@ -55,6 +55,7 @@ def problem_inputs(draw, max_n=30, max_N=7, independent_limits=False):
     width = 10.0 ** draw(hnp.arrays(float, N, elements=st.floats(-2.0, 1.0), fill=st.nothing()), label="log10 width")
     upper = lower + width
     frac = draw(hnp.arrays(float, (n, N), elements=st.floats(0.0, 1.0), fill=st.nothing()), label="fractions")
+    frac = np.where(frac < 1e-12, 0.0, frac)  # a subnormal fraction is a move the planner refuses (tested apart)
     via = np.clip(lower + frac * width, lower, upper)  # 0 and 1 put the via-point on a bound
     sometimes = st.sampled_from([False, False, False, False, True])  # about one in five
     repeat = draw(hnp.arrays(bool, n - 1, elements=sometimes, fill=st.nothing()), label="row repeats its predecessor")

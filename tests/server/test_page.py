@@ -160,12 +160,14 @@ def test_the_refine_choice_is_sent_and_its_outcome_shown(page, service):
     assert page.is_hidden("#refine-summary")  # report.refine is null
 
     page.check("#refine")
-    with page.expect_request(lambda r: r.url.endswith("/plan") and r.method == "POST") as sent:
+    with page.expect_response(lambda r: r.url.endswith("/plan") and r.request.method == "POST") as got:
         plan_and_wait(page)
-    assert sent.value.post_data_json == dict(plain, refine=True)  # the same request, refined
+    assert got.value.request.post_data_json == dict(plain, refine=True)  # the same request, refined
     line = page.locator("#refine-summary")
     assert line.is_visible()
-    same = httpx.post(base + "/plan", json=dict(PUMA_EXAMPLE, refine=True), timeout=120, trust_env=False).json()
+    # the page shows its own response (IPOPT's iteration count may differ between two runs under
+    # load: its solves are bounded by a time budget as well as by iterations)
+    same = got.value.json()
     refine = same["report"]["refine"]
     assert refine["kept"] == "refined"  # the report's case: the refinement is faster and verified
     m = re.fullmatch(r"refined: (\d+\.\d{3}) s → (\d+\.\d{3}) s \((\d+\.\d{3}) s saved, \d+ ms, (\d+) iterations\)",

@@ -135,7 +135,7 @@ async def test_a_hostile_urdf_is_a_422_naming_the_robot(tmp_path, text):
     async with app_with_client(data_dir=tmp_path) as (_app, client):
         r = await client.post("/plan", json=body)
         assert r.status_code == 422 and "DTD" in r.text
-        assert ["body", "robot"] == r.json()["detail"][0]["loc"][:2]
+        assert r.json()["detail"][0]["loc"][:2] == ["body", "robot"]
         r = await client.post("/robots", json={"name": "evil", "urdf": text})
         assert r.status_code == 422 and "robot.urdf" in r.text
         assert (await client.get("/robots/evil")).status_code == 404  # nothing half-done

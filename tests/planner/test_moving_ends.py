@@ -1,0 +1,148 @@
+"""A robot already moving: start and end states (``start_state`` / ``end_state``).
+
+The splice: plan the report's case, take its state at t = 2, 5 and 9 s and plan the
+remaining via-points from it; every plan verified (the verifier checks the boundary states);
+the lower bound with moving ends below every verified plan; random boundary states planned
+or refused naming the field, never a plan that leaves a limit."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from pydantic import ValidationError
+
+from planner.errors import InvalidProblem, PlannerError
+from planner.plan import plan
+from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
+from tests.helpers.plans import assert_verified
+from tests.server.test_edge_regressions import assert_pieces_verified
+
+
+def _original(continuity: str):
+    body = copy.deepcopy(PUMA_EXAMPLE)
+    body.update(continuity=continuity, sample_rate=0, dynamics=False)
+    req = PlanRequest.model_validate(body)
+    return req, plan(req.to_problem())
+
+
+def _splice(req, result, ts: float) -> tuple[dict, np.ndarray]:
+    """The request of the remaining via-points from the state of ``result`` at ts (rad)."""
+    tr, problem = result.trajectory, req.to_problem()
+    t = np.array([ts])
+    q, v, a = (tr.evaluate(t, k)[0] for k in range(3))
+    rest = np.flatnonzero(tr.via_times[0] > ts)
+    lim = problem.limits
+    body = {"robot": "puma600", "units": "rad", "continuity": req.continuity, "dynamics": False, "sample_rate": 0,
+            "via_points": np.vstack([q, problem.via_points[rest]]).tolist(),
+            "limits": {"velocity": lim.velocity.tolist(), "acceleration": lim.acceleration.tolist(),
+                       "jerk": lim.jerk.tolist()},
+            "start_state": {"velocity": v.tolist(), "acceleration": a.tolist()}}
+    return body, np.stack([q, v, a])
+
+
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+@pytest.mark.parametrize("ts", [2.0, 5.0, 9.0])
+def test_a_plan_spliced_at_a_moving_state_is_continuous_and_verified(continuity, ts):
+    req, original = _original(continuity)
+    assert_verified(original)
+    body, state = _splice(req, original, ts)
+    spliced_req = PlanRequest.model_validate(body)
+    resp = plan_request(spliced_req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), spliced_req)
+    # at the splice: position and velocity (and, in C2, the acceleration) continuous to 1e-9
+    start = np.array([[p.coeffs[k] * (1 if k < 2 else 2) for k in range(3)] for p in (j[0] for j in resp.pieces)]).T
+    scale = np.maximum(np.abs(state), 1.0)
+    rows = 3 if continuity == "C2" else 2
+    np.testing.assert_array_less(np.abs(start[:rows] - state[:rows]) / scale[:rows], 1e-9)
+    # the bound with a moving start is below the plan (a theorem; the plan is verified)
+    assert resp.report.lower_bound <= resp.total_time
+    remaining = original.trajectory.total_time - ts
+    # finishing the original plan is itself a plan from this state: the bound is below it too
+    assert resp.report.lower_bound <= remaining * (1 + 1e-12)
+
+
+def test_the_moving_bound_is_the_rest_bound_at_rest():
+    req, original = _original("C1")
+    body, _ = _splice(req, original, 0.0)
+    body["via_points"] = body["via_points"][1:]
+    body["via_points"].insert(0, req.to_problem().via_points[0].tolist())
+    rest = plan_request(PlanRequest.model_validate({**body, "start_state": None}))
+    zero = plan_request(PlanRequest.model_validate({**body, "start_state": {"velocity": [0.0] * 6}}))
+    assert zero.total_time == rest.total_time and zero.report.lower_bound == rest.report.lower_bound
+
+
+@pytest.mark.parametrize("state, field", [
+    ({"start_state": {"velocity": [2.0, 0, 0, 0, 0, 0]}}, "start_state.velocity"),  # above V (1.745 rad/s)
+    ({"start_state": {"acceleration": [0, 0, 0, 0, 0, 50.0]}}, "start_state.acceleration"),
+    ({"end_state": {"velocity": [0, 0, 0, 1.0]}}, "end_state.velocity"),  # 4 values for 6 joints
+])
+def test_a_state_beyond_a_limit_is_a_422_naming_it(state, field):
+    body = {**_rad_example(), **state}
+    with pytest.raises((ValidationError, InvalidProblem)) as exc:
+        PlanRequest.model_validate(body).to_problem()
+    assert field in str(exc.value)
+
+
+def test_a_state_that_cannot_stop_before_a_bound_is_a_422_naming_it():
+    # 0.05 rad above the lower bound, moving down at 1 rad/s under A = 1: it needs 0.5 rad to stop
+    body = {"robot": None, "via_points": [[0.0], [1.0]], "sample_rate": 0,
+            "limits": {"velocity": [1.0], "acceleration": [1.0], "jerk": [10.0],
+                       "position": {"lower": [-0.05], "upper": [2.0]}},
+            "start_state": {"velocity": [-1.0]}}
+    with pytest.raises(InvalidProblem, match="cannot stop") as exc:
+        PlanRequest.model_validate(body).to_problem()
+    assert exc.value.field == "start_state.velocity"
+    body["start_state"]["velocity"] = [-0.3]  # 0.045 rad to stop: it plans, and dips below 0 first
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok and resp.report.checks.position_range[0][0] < 0.0
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+
+
+def _rad_example() -> dict:
+    req = PlanRequest.model_validate(PUMA_EXAMPLE)
+    p = req.to_problem()
+    return {"robot": "puma600", "units": "rad", "via_points": p.via_points.tolist(), "dynamics": False,
+            "sample_rate": 0, "limits": {"velocity": p.limits.velocity.tolist(),
+                                         "acceleration": p.limits.acceleration.tolist(),
+                                         "jerk": p.limits.jerk.tolist()}}
+
+
+def test_refine_from_a_moving_state_is_refused_not_ignored():
+    body = {**_rad_example(), "refine": True, "start_state": {"velocity": [0.1] * 6}}
+    with pytest.raises(InvalidProblem, match="refine"):
+        PlanRequest.model_validate(body).to_problem()
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(data=st.data(), continuity=st.sampled_from(["C1", "C2"]), mode=st.sampled_from(["constrained",
+                                                                                       "unconstrained"]))
+def test_random_boundary_states_plan_verified_or_are_refused_naming_the_field(data, continuity, mode):
+    N = 3
+    V, A, J = np.array([1.0, 2.0, 0.5]), np.array([2.0, 1.0, 3.0]), np.array([10.0, 5.0, 20.0])
+    via = np.array(data.draw(st.lists(st.lists(st.floats(-2, 2), min_size=N, max_size=N), min_size=2, max_size=5)))
+    frac = st.floats(-1.0, 1.0)
+    v0 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * V
+    a0 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * A
+    v1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * V if mode == "constrained" else np.zeros(N)
+    a1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * A if mode == "constrained" else np.zeros(N)
+    body = {"robot": None, "via_points": via.tolist(), "mode": mode, "continuity": continuity, "sample_rate": 0,
+            "limits": {"velocity": V.tolist(), "acceleration": A.tolist(), "jerk": J.tolist(),
+                       "position": {"lower": [-3.0] * N, "upper": [3.0] * N}},
+            "start_state": {"velocity": v0.tolist(), "acceleration": a0.tolist()},
+            "end_state": {"velocity": v1.tolist(), "acceleration": a1.tolist()}}
+    try:
+        req = PlanRequest.model_validate(body)
+        resp = plan_request(req)
+    except (ValidationError, PlannerError) as exc:
+        text = str(exc)
+        assert any(f in text for f in ("start_state", "end_state", "via_points")), text
+        return
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+    assert resp.report.lower_bound <= resp.total_time
