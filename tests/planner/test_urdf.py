@@ -192,3 +192,20 @@ def test_a_limit_nobody_gives_is_refused_naming_it_and_the_joint():
     assert "shoulder" in str(exc.value)
     with pytest.raises(ValueError, match="limits.velocity"):
         PlanRequest.model_validate({"robot": None, "via_points": [[0.0], [1.0]], "limits": {}})
+
+
+def test_a_payload_in_a_request_raises_the_torques_of_any_robot():
+    base = three_joint_request("deg")
+    loaded = {**base, "payload": {"mass": 1.5, "com": [0.02, 0.0, 0.0], "inertia": [1e-3, 1e-3, 1e-3, 0, 0, 0]}}
+    bare_resp = plan_request(PlanRequest.model_validate(base))
+    req = PlanRequest.model_validate(loaded)
+    assert isinstance(req.to_problem().payload, Payload)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+    # the shoulder carries the payload: its largest torque ratio grows
+    assert max(resp.report.checks.max_ratio.torque) > max(bare_resp.report.checks.max_ratio.torque)
+    with pytest.raises(ValueError, match="frame"):
+        plan_request(PlanRequest.model_validate({**loaded, "payload": {"mass": 1.0, "frame": "nowhere"}}))
+    with pytest.raises(ValueError, match="PUMA"):
+        PlanRequest.model_validate({**base, "payload": True})
