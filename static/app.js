@@ -28,6 +28,11 @@ const LIMIT_ROWS = [
   ["position.lower", "position lower (optional)", "a", true],
   ["position.upper", "position upper (optional)", "a", true],
 ];
+// Boundary-state rows (the same table): request path, label, unit. Empty: at rest.
+const STATE_ROWS = [
+  ["start_state.velocity", "start velocity (optional)", "a/s"],
+  ["start_state.acceleration", "start acceleration (optional)", "a/s²"],
+];
 const PROFILES = [
   ["position", "a", 0, "#1f77b4"],
   ["velocity", "a/s", 1, "#2ca02c"],
@@ -114,6 +119,21 @@ function buildLimitsTable(limits) {
     tr.append(el("td", { class: "name unit", "data-unit": unit }, unitText(unit)));
     table.append(tr);
   }
+  for (const [path, label, unit] of STATE_ROWS) {
+    const tr = el("tr", { "data-loc": path });
+    tr.append(el("th", { class: "name" }, label));
+    r.joint_names.forEach((_, j) => {
+      const td = el("td");
+      td.append(numInput(`${path}.${j}`, undefined, 0));
+      tr.append(td);
+    });
+    tr.append(el("td", { class: "name unit", "data-unit": unit }, unitText(unit)));
+    table.append(tr);
+  }
+}
+
+function stateRow(path) {
+  return Array.from(document.querySelectorAll(`#limits-table tr[data-loc="${path}"] input`)).map(num);
 }
 
 function fillForm(req) {
@@ -142,14 +162,19 @@ function showUnits() {
 function defaultRequest(r) {
   const f = state.units === "deg" ? 180 / Math.PI : 1;
   const n = 3;
-  const via = Array.from({ length: n }, (_, i) => r.lower_rad.map((lo, j) => {
-    const hi = r.upper_rad[j];
-    return (lo + (hi - lo) * (0.35 + 0.3 * i / (n - 1))) * f;
+  // a joint without bounds (continuous) moves within +-pi; a prismatic one is in m whatever the units
+  const linear = (j) => (r.joint_kinds ?? [])[j] === "prismatic";
+  const k = (j) => (linear(j) ? 1 : f);
+  const via = Array.from({ length: n }, (_, i) => r.lower_rad.map((lo0, j) => {
+    const lo = lo0 ?? -Math.PI, hi = r.upper_rad[j] ?? Math.PI;
+    return (lo + (hi - lo) * (0.35 + 0.3 * i / (n - 1))) * k(j);
   }));
   const N = r.n_joints;
+  // the robot's own limits where it gives them (a request may only tighten them)
+  const lim = (name, dflt) => Array.from({ length: N }, (_, j) => Math.min(dflt, (r[name] ?? [])[j] ?? Infinity) * k(j));
   return {
     robot: r.name, units: state.units, via_points: via, mode: $("#mode").value,
-    limits: { velocity: Array(N).fill(1 * f), acceleration: Array(N).fill(2 * f), jerk: Array(N).fill(5 * f) },
+    limits: { velocity: lim("velocity", 1), acceleration: lim("acceleration", 2), jerk: lim("jerk", 5) },
     search: { enabled: $("#search-enabled").checked, theta_div: 10 * Math.PI / 180 * f, tol: 0.01 },
     dynamics: $("#dynamics").checked, refine: $("#refine").checked, sample_rate: Number($("#sample-rate").value) || 100,
   };
@@ -167,6 +192,7 @@ function convertUnits(from, to) {
   for (const [path, , , angle] of LIMIT_ROWS) {
     if (angle) document.querySelectorAll(`#limits-table tr[data-loc="limits.${path}"] input`).forEach(scale);
   }
+  for (const [path] of STATE_ROWS) document.querySelectorAll(`#limits-table tr[data-loc="${path}"] input`).forEach(scale);
   scale($("#theta-div"));
 }
 
@@ -193,8 +219,11 @@ function readForm() {
     const [lo, hi] = bounds(state.units);
     limits.position = { lower: lower.map((v, j) => v ?? lo[j]), upper: upper.map((v, j) => v ?? hi[j]) };
   }
+  const start = { velocity: stateRow("start_state.velocity"), acceleration: stateRow("start_state.acceleration") };
+  const moving = Object.values(start).some((row) => row.some((v) => v !== null && v !== 0));
   return {
     robot: $("#robot").value, units: $("#units").value, via_points: via, intervals: null, limits,
+    ...(moving ? { start_state: { velocity: start.velocity.map((v) => v ?? 0), acceleration: start.acceleration.map((v) => v ?? 0) } } : {}),
     mode: $("#mode").value, continuity: $("#continuity").value,
     search: { enabled: $("#search-enabled").checked, theta_div: num($("#theta-div")), tol: num($("#tol")) },
     dynamics: $("#dynamics").checked, refine: $("#refine").checked, sample_rate: num($("#sample-rate")),
@@ -291,6 +320,14 @@ function showResult(req, plan) {
   checks.textContent = `${rep.checks.ok ? "ok" : "FAILED"} (max |x|/limit: ${worst})`;
   checks.className = rep.checks.ok ? "ok" : "failed";
   $("#compute-ms").textContent = `${rep.compute_ms.toFixed(0)} ms`;
+  // a plan that starts moving says so, with the joints and their velocities
+  const startLine = $("#start-state");
+  const v0 = req.start_state?.velocity ?? [];
+  const a0 = req.start_state?.acceleration ?? [];
+  const moving = plan.joint_names.map((n, j) => [n, v0[j] ?? 0, a0[j] ?? 0]).filter(([, v, a]) => v !== 0 || a !== 0);
+  startLine.hidden = moving.length === 0;
+  startLine.textContent = moving.length === 0 ? "" : "▶ starts moving: " + moving.map(([n, v, a]) =>
+    `${n} v = ${fmt(v, 4)}${a !== 0 ? `, a = ${fmt(a, 4)}` : ""}`).join("; ");
   const refine = $("#refine-summary");
   refine.hidden = !rep.refine;
   refine.textContent = rep.refine ? refineText(rep.refine) : "";

@@ -111,6 +111,17 @@ class ViewerPlan:
     def joint_unit(self, j: int) -> str:
         return "m" if self.linear[j] else self.units
 
+    def start_moving(self) -> list[tuple[str, float]]:
+        """The joints whose plan starts moving (a start_state), with their velocity at t = 0 in
+        the plan's units: those beyond the verifier's rest tolerance (1e-7 of the limit)."""
+        out = []
+        for j, (name, jp) in enumerate(zip(self.joint_names, self.pieces)):
+            v = float(jp.evaluate(0.0, 1)[0])
+            V = self.limits.velocity[j] if self.limits.velocity is not None else np.nan
+            if abs(v) > 1e-7 * (V if np.isfinite(V) and V > 0 else 1.0):
+                out.append((name, v))
+        return out
+
     @property
     def label(self) -> str:
         """The plan in the viewer's dropdown (the robot's name HTML-escaped)."""
@@ -148,6 +159,9 @@ class ViewerPlan:
             lines.append(f"\n- violation: {escape_markdown(v)}")
         if self.limits.inferred:
             lines.append("\n_Limits read back from report.checks.max_ratio (no request given)._")
+        moving = self.start_moving()
+        if moving:
+            lines.append("\n▶ **starts moving**: " + "; ".join(f"{escape_markdown(n)} v = {v:.4g}" for n, v in moving))
         if self.torque_note:
             lines.append(f"\n_{self.torque_note}_")
         return "\n".join(lines)

@@ -181,3 +181,20 @@ def test_the_refine_choice_is_sent_and_its_outcome_shown(page, service):
     # The other outcome, as the page words it.
     kept = page.evaluate("() => refineText({kept: 'ocqs', reason: 'the refined plan failed the verifier'})")
     assert kept == "refinement kept the OCQS plan: the refined plan failed the verifier"
+
+
+def test_a_start_state_is_sent_and_the_plan_says_it_starts_moving(page, service):
+    page.fill('#limits-table input[data-loc="start_state.velocity.0"]', "20")  # deg/s on joint 1
+    with page.expect_response(lambda r: r.url.endswith("/plan") and r.request.method == "POST") as got:
+        plan_and_wait(page)
+    sent = got.value.request.post_data_json
+    assert sent["start_state"] == {"velocity": [20.0, 0, 0, 0, 0, 0], "acceleration": [0, 0, 0, 0, 0, 0]}
+    out = got.value.json()
+    assert out["report"]["checks"]["ok"], out["report"]["checks"]["violations"]
+    first = out["pieces"][0][0]["coeffs"]
+    assert abs(first[1] - 20.0) <= 1e-7 * 100.0  # the plan starts at 20 deg/s (limit 100 deg/s)
+    line = page.locator("#start-state")
+    assert line.is_visible() and line.text_content() == "▶ starts moving: joint1 v = 20"
+    page.fill('#limits-table input[data-loc="start_state.velocity.0"]', "")
+    plan_and_wait(page)
+    assert page.locator("#start-state").is_hidden()  # at rest again

@@ -330,3 +330,22 @@ def test_a_robot_without_a_urdf_for_the_viewer_is_drawn_on_its_pinocchio_joints(
         np.testing.assert_allclose(view.link_position(info.flange), expected, atol=1e-9)
     moved = np.linalg.norm(view.capsule_positions() - before, axis=1)
     assert moved[0] < 1e-12 and moved[1] < 1e-9 and (moved[2:] > 0.01).all(), moved
+
+
+def test_the_viewer_summary_says_a_plan_starts_moving():
+    """A plan from a moving start state (start_state) is marked in the viewer's summary, with
+    the joint and its velocity at t = 0 read off the exact pieces; a plan from rest is not."""
+    from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
+    from viewer import load_plan
+
+    body = dict(PUMA_EXAMPLE, sample_rate=0, dynamics=False, start_state={"velocity": [20.0, 0, 0, 0, 0, 0]})
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    moving = load_plan(resp.model_dump(mode="json"), req, plan_id="moving")
+    assert [n for n, _ in moving.start_moving()] == ["joint1"]
+    assert abs(moving.start_moving()[0][1] - 20.0) < 1e-5
+    assert "starts moving" in moving.summary_markdown() and "joint1 v = 20" in moving.summary_markdown()
+    rest_req = PlanRequest.model_validate(dict(PUMA_EXAMPLE, sample_rate=0, dynamics=False))
+    rest = load_plan(plan_request(rest_req).model_dump(mode="json"), rest_req, plan_id="rest")
+    assert rest.start_moving() == [] and "starts moving" not in rest.summary_markdown()
