@@ -2,8 +2,9 @@
 
 A registered robot is its specification as the request gave it (URDF text, planned joints,
 MoveIt's joint limits, a description), kept in SQLite under the data directory
-(``OCQS_DATA_DIR/robots.sqlite3``, WAL mode) so that it survives a restart, or in memory
-when the plan store is in memory (``memory://``). Every name is per owner (the key id of
+(``OCQS_DATA_DIR/robots.sqlite3``, WAL mode) so that it survives a restart, in the plan
+store's Redis when there is one (every replica sees the same robots), or in memory when the
+plan store is in memory (``memory://``). Every name is per owner (the key id of
 :mod:`server.services.auth`; one shared owner without keys): one key never sees another's.
 
 The planner asks this registry through a resolver (:func:`planner.robots.add_resolver`)
@@ -152,8 +153,83 @@ def _info(name: str | None, spec: dict) -> RobotInfo:
                            spec.get("description") or "")
 
 
+class RedisRobotRegistry(RobotRegistry):
+    """The same registry in the Redis of the plan store (``OCQS_STORE_URL=redis://...``), so
+    that every replica sees the same robots: a hash per owner (name -> specification), one
+    key per robot's content key (for the plans' pages), inline robots expiring after 30 days.
+    Nothing is cached here but the parsed robots, by content key (planner.robots' cache): a
+    robot deleted through one replica is gone for the others at once."""
+
+    INLINE_TTL = 30 * 24 * 3600
+
+    def __init__(self, url: str, prefix: str = "ocqs:"):
+        import redis
+
+        from .store import StoreConfigError
+
+        self._redis = redis
+        self.url, self.prefix = url, prefix
+        try:
+            self._db = redis.Redis.from_url(url, socket_timeout=30, socket_connect_timeout=10)
+            self._db.ping()
+        except (redis.RedisError, ValueError) as exc:
+            from .store import redact_url
+
+            raise StoreConfigError(f"cannot reach Redis at {redact_url(url)}: {exc}") from exc
+
+    def _owner_key(self, owner: str | None) -> str:
+        return f"{self.prefix}robots:{owner or OPEN}"
+
+    def _call(self, fn, *args):
+        from .redis_store import _reachable
+
+        with _reachable(self.url):
+            return fn(*args)
+
+    def add(self, owner: str | None, name: str, spec: dict) -> RobotInfo:
+        info = _info(name, spec)
+        key = self._owner_key(owner)
+        if self._call(self._db.hlen, key) >= MAX_ROBOTS_PER_OWNER:
+            raise RegistryFull(f"at most {MAX_ROBOTS_PER_OWNER} robots per key; delete one first")
+        if not self._call(self._db.hsetnx, key, name, json.dumps({**spec, "key": info.key})):
+            raise NameTaken(f"a robot named {name!r} is registered already; DELETE /robots/{name} first")
+        self._call(self._db.set, f"{self.prefix}robotkey:{info.key}", json.dumps({**spec, "name": name}))
+        return info
+
+    def get(self, owner: str | None, name: str) -> RobotInfo | None:
+        raw = self._call(self._db.hget, self._owner_key(owner), name)
+        if raw is None:
+            return None
+        spec = json.loads(raw)
+        spec.pop("key", None)
+        return _info(name, spec)
+
+    def names(self, owner: str | None) -> list[str]:
+        return sorted(x.decode() for x in self._call(self._db.hkeys, self._owner_key(owner)))
+
+    def delete(self, owner: str | None, name: str) -> bool:
+        return bool(self._call(self._db.hdel, self._owner_key(owner), name))
+
+    def remember(self, info: RobotInfo, spec: dict) -> None:
+        self._call(self._db.set, f"{self.prefix}robotkey:{info.key}", json.dumps(spec), self.INLINE_TTL)
+
+    def by_key(self, key: str) -> RobotInfo | None:
+        raw = self._call(self._db.get, f"{self.prefix}robotkey:{key}")
+        if raw is None:
+            return None
+        spec = json.loads(raw)
+        return _info(spec.pop("name", None) or spec.get("name"), spec)
+
+    def close(self) -> None:
+        self._db.close()
+
+
 def open_registry(settings) -> RobotRegistry:
-    """In memory with a ``memory://`` plan store, else SQLite in the data directory."""
-    if str(settings.store_url).startswith("memory:"):
+    """In memory with a ``memory://`` plan store, in the same Redis with a Redis one (shared by
+    the replicas), else SQLite in the data directory."""
+    url = str(settings.store_url)
+    if url.startswith("memory:"):
         return RobotRegistry(None)
+    if url.startswith(("redis://", "rediss://")):
+        return RedisRobotRegistry(url)
     return RobotRegistry(Path(settings.data_dir) / "robots.sqlite3")

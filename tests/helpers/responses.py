@@ -15,11 +15,11 @@ def assert_response_verified(out: dict, body: dict) -> None:
     pieces (converted back to radians) ok against the request's problem."""
     assert out["report"]["checks"]["ok"], out["report"]["checks"]["violations"]
     req = PlanRequest.model_validate(body)
-    f = req.unit_factor
+    f = req.unit_factors  # per joint: a prismatic joint is in m whatever the units
     breaks, coeffs, kinds = [], [], []
-    for joint in out["pieces"]:
+    for joint, fj in zip(out["pieces"], f):
         breaks.append(np.array([joint[0]["t0"]] + [p["t1"] for p in joint]))
-        coeffs.append(np.array([p["coeffs"] for p in joint]) * f)
+        coeffs.append(np.array([p["coeffs"] for p in joint]) * fj)
         kinds.append([p["kind"] for p in joint])
     traj = Trajectory(breaks, coeffs, kinds, np.array(out["via_times"]), out["joint_names"])
     check = verify(traj, req.to_problem())

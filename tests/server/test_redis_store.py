@@ -321,3 +321,24 @@ def test_a_redis_that_stops_answering_is_a_503_not_a_500(tmp_path):
             proc.terminate()
             proc.wait(10)
 
+
+
+def test_a_robot_registered_on_one_replica_plans_on_the_other(redis_url):
+    from tests.helpers.urdf import THREE_JOINT_LIMITS, THREE_JOINT_URDF, three_joint_request
+
+    raw(redis_url).flushdb()
+    spec = {"name": "tri-arm", "urdf": THREE_JOINT_URDF, "joint_limits": THREE_JOINT_LIMITS}
+    body = {**three_joint_request("deg", sample_rate=0), "robot": "tri-arm"}
+    with running_service(**REPLICA, store_url=redis_url) as (one, _h1), \
+            running_service(**REPLICA, store_url=redis_url) as (other, _h2):
+        assert httpx.post(one + "/robots", json=spec, timeout=60, trust_env=False).status_code == 201
+        assert httpx.post(other + "/robots", json=spec, timeout=60, trust_env=False).status_code == 409  # taken
+        shown = httpx.get(other + "/robots/tri-arm", timeout=60, trust_env=False)
+        assert shown.status_code == 200 and shown.json()["joint_kinds"] == ["revolute", "continuous", "prismatic"]
+        planned = httpx.post(other + "/plan", json=body, timeout=600, trust_env=False)
+        assert planned.status_code == 200, planned.text[:2000]
+        inline = {**body, "robot": {"urdf": THREE_JOINT_URDF, "joint_limits": THREE_JOINT_LIMITS}}
+        assert_response_verified(planned.json(), inline)
+        assert httpx.delete(one + "/robots/tri-arm", timeout=60, trust_env=False).status_code == 204
+        assert httpx.get(other + "/robots/tri-arm", timeout=60, trust_env=False).status_code == 404  # at once
+        assert httpx.post(other + "/plan", json=body, timeout=600, trust_env=False).status_code == 422
