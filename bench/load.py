@@ -98,7 +98,7 @@ def verified(resp: httpx.Response, stats: dict) -> bool:
 async def run_load(url: str, body: bytes, clients: int, total: int, duration: float, timeout: float) -> dict:
     limits = httpx.Limits(max_connections=clients + 1, max_keepalive_connections=clients + 1)
     stats = {"sent": 0, "answered": 0, "failed": 0, "codes": Counter(), "latency": [], "errors": Counter(),
-             "health_latency": [], "peak_waiting": 0, "parsed_one": False}
+             "health_latency": [], "peak_waiting": 0, "peak_stored": 0, "last_stored": 0, "parsed_one": False}
     headers = {"content-type": "application/json"}
     t_start = time.perf_counter()
     deadline = t_start + duration
@@ -132,6 +132,8 @@ async def run_load(url: str, body: bytes, clients: int, total: int, duration: fl
                     h = (await client.get("/health", timeout=10)).json()
                     stats["health_latency"].append(time.perf_counter() - t0)
                     stats["peak_waiting"] = max(stats["peak_waiting"], h.get("plans_waiting", 0))
+                    stats["peak_stored"] = max(stats["peak_stored"], h.get("plans_stored", 0))
+                    stats["last_stored"] = h.get("plans_stored", 0)
                 except httpx.HTTPError as exc:
                     stats["errors"]["health " + type(exc).__name__] += 1
                 with contextlib.suppress(asyncio.TimeoutError):
@@ -168,6 +170,8 @@ def report(stats: dict, clients: int) -> str:
         if stats["wall"] > 0 else "plans per second -",
         f"/health          {health.size} polls, p50 {pct(health, 50)}, max {pct(health, 100)}; "
         f"peak queue {stats['peak_waiting']} requests waiting",
+        f"plans kept       peak {stats['peak_stored']}, last {stats['last_stored']} (the store's bound: "
+        f"OCQS_STORED_PLANS, and OCQS_STORE_TTL with Redis)",
     ]
     if stats["errors"]:
         lines.append(f"errors           {dict(stats['errors'])}")
