@@ -41,10 +41,31 @@ const PROFILES = [
   ["torque", "N m", null, "#8c564b"],
 ];
 
+// With OCQS_API_KEYS set, every call but /health carries "Authorization: Bearer KEY": the key
+// the user typed into #api-key, kept for this tab only (sessionStorage).
+const KEY_STORE = "ocqs-api-key";
+const authHeaders = () => {
+  const key = sessionStorage.getItem(KEY_STORE);
+  return key ? { Authorization: `Bearer ${key}` } : {};
+};
+
+class NeedsKey extends Error {}
+
 async function getJSON(url) {
-  const r = await fetch(url);
+  const r = await fetch(url, { headers: authHeaders() });
+  if (r.status === 401 || r.status === 403) throw new NeedsKey(`${url}: ${r.status}`);
   if (!r.ok) throw new Error(`${url}: ${r.status}`);
   return r.json();
+}
+
+// A link to a route behind the key: fetched with the key, opened from memory.
+async function openWithKey(ev) {
+  if (!sessionStorage.getItem(KEY_STORE)) return; // no key: the plain link
+  ev.preventDefault();
+  const a = ev.currentTarget;
+  const r = await fetch(a.getAttribute("href"), { headers: authHeaders() });
+  const blob = await r.blob();
+  window.open(URL.createObjectURL(blob), "_blank", "noopener");
 }
 
 const fmt = (x, digits = 6) => (Number.isFinite(x) ? String(Number(x.toPrecision(digits))) : "");
@@ -287,7 +308,8 @@ async function submitPlan(ev) {
   button.disabled = true;
   $("#status").textContent = "planning…";
   try {
-    const resp = await fetch("/plan", { method: "POST", headers: { "Content-Type": "application/json" }, body: JSON.stringify(req) });
+    const resp = await fetch("/plan", { method: "POST", headers: { "Content-Type": "application/json", ...authHeaders() },
+      body: JSON.stringify(req) });
     const body = await resp.json().catch(() => null);
     if (resp.ok) {
       showResult(req, body);
@@ -480,6 +502,8 @@ function interp(t, xs, rows, j) {
 
 async function init() {
   const [robots, openapi, health] = await Promise.all([getJSON("/robots"), getJSON("/openapi.json"), getJSON("/health")]);
+  if (started) return; // a key typed again after the page started: its calls carry it now
+  started = true;
   for (const r of robots) state.robots[r.name] = r;
   $("#robot").replaceChildren(...robots.map((r) => el("option", { value: r.name }, r.name)));
   state.example = openapi.paths["/plan"].post.requestBody.content["application/json"].examples.puma600_report.value;
@@ -509,6 +533,26 @@ async function init() {
   document.body.dataset.ready = "true";
 }
 
-init().catch((err) => {
-  $("#health").textContent = `the service did not answer: ${err}`;
+function askForKey(wrong) {
+  const label = $("#key-label");
+  label.hidden = false;
+  $("#health").textContent = wrong ? "this API key is not accepted: type another"
+    : "this service needs an API key (OCQS_API_KEYS): type yours";
+}
+
+$("#api-key").addEventListener("change", () => {
+  const key = $("#api-key").value.trim();
+  if (key) sessionStorage.setItem(KEY_STORE, key);
+  else sessionStorage.removeItem(KEY_STORE);
+  start();
 });
+for (const id of ["#animation-link", "#json-link"]) $(id).addEventListener("click", openWithKey);
+
+let started = false;
+function start() {
+  init().catch((err) => {
+    if (err instanceof NeedsKey) askForKey(Boolean(sessionStorage.getItem(KEY_STORE)));
+    else $("#health").textContent = `the service did not answer: ${err}`;
+  });
+}
+start();

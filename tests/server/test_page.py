@@ -198,3 +198,32 @@ def test_a_start_state_is_sent_and_the_plan_says_it_starts_moving(page, service)
     page.fill('#limits-table input[data-loc="start_state.velocity.0"]', "")
     plan_and_wait(page)
     assert page.locator("#start-state").is_hidden()  # at rest again
+
+
+def test_with_api_keys_the_page_asks_for_one_and_sends_it(browser):
+    with running_service(viewer=False, example=False, api_keys="page-key") as (base, _health):
+        page = browser.new_page(viewport={"width": 1280, "height": 900})
+        try:
+            page.goto(base + "/")
+            page.wait_for_selector("#key-label", state="visible", timeout=60_000)
+            assert "needs an API key" in page.text_content("#health")
+            page.fill("#api-key", "wrong-key")
+            page.press("#api-key", "Enter")
+            page.wait_for_function("document.querySelector('#health').textContent.includes('not accepted')",
+                                   timeout=60_000)
+            page.fill("#api-key", "page-key")
+            page.press("#api-key", "Enter")
+            page.wait_for_selector("body[data-ready=true]", timeout=60_000)
+            with page.expect_response(lambda r: r.url.endswith("/plan") and r.request.method == "POST") as got:
+                plan_and_wait(page)
+            assert got.value.status == 200
+            assert got.value.request.headers["authorization"] == "Bearer page-key"
+            assert got.value.json()["report"]["checks"]["ok"]
+            # the kept plan's JSON, behind the key, opens from the page's link
+            plan_id = got.value.json()["id"]
+            assert httpx.get(base + f"/plans/{plan_id}", trust_env=False, timeout=30).status_code == 401
+            with page.context.expect_page() as popup:
+                page.click("#json-link")
+            assert plan_id in popup.value.content() or popup.value.url.startswith("blob:")
+        finally:
+            page.close()
