@@ -48,7 +48,7 @@ async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)
     plus the `id` under which the plan is kept (also in the `X-Plan-Id` header)."""
     plan_id = uuid.uuid4().hex
     stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
-    store.put(stored)
+    await asyncio.to_thread(store.put, stored)  # a slow store (SQLite, Redis) never holds the event loop
     if isinstance(req.robot, UrdfRobotModel):  # its plan's page can show it after a restart too
         await asyncio.to_thread(request.app.state.robots.remember, req.robot_info, req.robot.model_dump())
     if viewer is not None and req.robot is not None:  # at once; the viewer thread reads it within a frame

@@ -20,13 +20,14 @@ router = APIRouter(tags=["plans"])
 
 @router.get("/plans", response_model=PlanList, summary="The recent plans, newest first")
 async def list_plans(store: StoreDep) -> PlanList:
-    return PlanList(plans=store.summaries(), capacity=store.capacity)
+    # store calls (SQLite, Redis) in a worker thread: a slow store never holds the event loop
+    return PlanList(plans=await run_in_threadpool(store.summaries), capacity=store.capacity)
 
 
 @router.get("/plans/{plan_id}", response_model=PlanResult, summary="A recent plan, as POST /plan returned it",
             responses={404: {"model": ErrorMessage, "description": "No such plan kept (unknown or dropped)"}})
 async def get_plan(plan_id: str, store: StoreDep) -> Response:
-    stored = store.get(plan_id)
+    stored = await run_in_threadpool(store.get, plan_id)
     if stored is None:
         raise HTTPException(404, f"no plan {plan_id!r} is kept (only the last {store.capacity} are)")
     return Response(stored.body, media_type="application/json", headers={"X-Plan-Id": plan_id})
@@ -46,7 +47,7 @@ async def get_plan_csv(plan_id: str, store: StoreDep, rate: Annotated[float | No
                                     "made without samples)")] = None) -> Response:
     """The plan's trajectory as CSV, in radians and SI whatever the request's units (as
     `joint_trajectory`): what a controller or a spreadsheet takes."""
-    stored = store.get(plan_id)
+    stored = await run_in_threadpool(store.get, plan_id)
     if stored is None:
         raise HTTPException(404, f"no plan {plan_id!r} is kept (only the last {store.capacity} are)")
     try:
