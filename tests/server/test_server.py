@@ -357,12 +357,16 @@ def gated_planning(monkeypatch):
 
 
 async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
-    for _ in range(500):  # bounded: 5 s
+    # bounded: 60 s (a loaded machine can take seconds to bring a request to the queue; the
+    # wait ends as soon as /health says so)
+    deadline = time.monotonic() + 60.0
+    while True:
         h = (await c.get("/health")).json()
         if all(h[k] == v for k, v in want.items()):
             return h
+        if time.monotonic() > deadline:
+            raise AssertionError(f"/health never reported {want}: {h}")
         await asyncio.sleep(0.01)
-    raise AssertionError(f"/health never reported {want}: {h}")
 
 
 @pytest.mark.anyio
