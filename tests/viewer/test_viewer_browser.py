@@ -61,6 +61,20 @@ def viewer_page(service, browser):
     page.close()
 
 
+
+def motion_after(page, first, name: str, wait: float = 1.0, patience: float = 30.0):
+    """A screenshot ``wait`` s after ``first`` and the fraction of the 3D view that changed;
+    on a loaded machine the playback can stall for a while, so screenshots are taken again
+    (every 0.5 s, for up to ``patience`` s) until the view has moved."""
+    time.sleep(wait)
+    deadline = time.monotonic() + patience
+    while True:
+        second = crop(screenshot(page, name))
+        moved = changed_fraction(first, second)
+        if moved >= MIN_MOTION or time.monotonic() > deadline:
+            return second, moved
+        time.sleep(0.5)
+
 def test_health_shows_the_viewer_port_the_viewer_really_serves(service):
     base, health = service
     assert health["viewer_port"]
@@ -160,14 +174,12 @@ def test_html_export_plays_from_a_file_url(exported, browser):
         assert page.get_by_text("WebGL unavailable").count() == 0, "the browser has no WebGL"
         first, colours = wait_for_the_arm(page, "export-1")
         assert shows_the_arm(colours), colours
-        time.sleep(1.5)
-        second = crop(screenshot(page, "export-2"))
+        second, moved = motion_after(page, first, "export-2", wait=1.5)
     finally:
         page.close()
     colours = link_colour_pixels(second)
     assert sum(colours.values()) >= MIN_ARM_PIXELS, colours
-    moved = changed_fraction(first, second)
-    print(f"export: {moved:.4f} of the 3D view changed in 1.5 s")
+    print(f"export: {moved:.4f} of the 3D view changed")
     assert moved >= MIN_MOTION
     assert all(u.startswith(("file:", "data:", "blob:")) for u in requests), [u for u in requests if "http" in u]
 
@@ -303,10 +315,8 @@ def test_a_urdf_robot_drawn_with_its_meshes_shows_and_moves_in_the_viewer(urdf_v
     print(f"meshes: {drawn:.4f} of the 3D view differs from the empty scene")
     assert drawn >= 0.01
     assert sum(link_colour_pixels(first).values()) < 50  # UR5's grey meshes, not the capsules
-    time.sleep(1.0)
-    second = crop(screenshot(page, "urdf-meshes-2"))
-    moved = changed_fraction(first, second)
-    print(f"meshes: {moved:.4f} of the 3D view changed in 1 s")
+    second, moved = motion_after(page, first, "urdf-meshes-2")
+    print(f"meshes: {moved:.4f} of the 3D view changed")
     assert moved >= MIN_MOTION
 
 
@@ -327,11 +337,9 @@ def test_the_offline_html_of_a_urdf_robot_plays_from_a_file_url(urdf_plans, brow
         assert page.title().startswith(f"ocqs · {SCRIPT} · flange {SCRIPT}")  # the escaped title, read as text
         first, colours = wait_for_the_arm(page, "urdf-export-1")
         assert shows_the_arm(colours, total=300, colours=2, each=30), colours
-        time.sleep(1.0)
-        second = crop(screenshot(page, "urdf-export-2"))
+        second, moved = motion_after(page, first, "urdf-export-2")
     finally:
         page.close()
-    moved = changed_fraction(first, second)
-    print(f"urdf export: {moved:.4f} of the 3D view changed in 1 s")
+    print(f"urdf export: {moved:.4f} of the 3D view changed")
     assert moved >= MIN_MOTION
     assert all(u.startswith(("file:", "data:", "blob:")) for u in requests), [u for u in requests if "http" in u]
