@@ -291,7 +291,17 @@ def test_found_problem(name):
         assert abs(here - there) <= 1e-7 * here, f"{here!r} s, shifted {there!r} s"
 
 
-@pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
+# Found by the last full slow run (2,400 problems, 3 failed; the code before this round's
+# connection and pair changes planned them): unconstrained C2 plans whose position jumps or
+# misses a via-point by 1.4e-9 .. 5e-8 of the joint's range (joints of tiny range, long
+# cruises). Open: strict, so the mark comes off with the fix.
+OPEN_SEEDS = {1754: "tiny_large", 3273: "tiny_large", 3306: "decades"}
+
+
+@pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS + tuple(
+    pytest.param(s, k, marks=pytest.mark.xfail(strict=True, reason="unconstrained C2: a position jump or via miss "
+                                               "of 1e-9 .. 5e-8 of a tiny range (open)"))
+    for s, k in OPEN_SEEDS.items()))
 def test_found_generated_problem(seed, kind):
     case = sg.generate(seed, sg.FULL, kind=kind)
     run(case, ("found seed", seed))
