@@ -334,9 +334,12 @@ def _jerk_change(durs, jerks, J, miss, limit=True):
             return dj
         after = np.abs(jerks + dj)
         over = free & (after > J) & (after > np.abs(jerks))
-        if not over.any():
+        # a change below the resolution of the phase's jerk (a phase at J = 5.6e7 changed by
+        # 1e-16 relative) is rounded away: the miss would stay, so that phase is held too
+        lost = free & (dj != 0.0) & (np.abs(dj) < 64.0 * np.spacing(np.abs(jerks)))
+        if not (over | lost).any():
             return dj
-        free &= ~over
+        free &= ~(over | lost)
 
 
 # ---- the stretches of a plan with these connections (section III.4) -------------------------

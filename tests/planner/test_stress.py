@@ -54,7 +54,10 @@ FAST_SEEDS = range(36)
 SLOW_SEEDS = range(1000, 3400)
 LONG_C2_SEEDS = range(6)
 # Seeds of the full-size generator that found a class (small problems: kept in the default run).
-FOUND_SEEDS = ((1146, "walk"), (1152, "walk"), (1555, "hold"), (1040, "tiny_large"), (2951, "tiny_large"))
+FOUND_SEEDS = ((1146, "walk"), (1152, "walk"), (1555, "hold"), (1040, "tiny_large"), (2951, "tiny_large"),
+               # unconstrained C2, a C2 connection's end correction rounded away on a phase at a
+               # jerk limit of 5.6e7 (a change of 1e-16 of it): a via miss of 5e-8 of a tiny range
+               (1754, "tiny_large"), (3273, "tiny_large"), (3306, "decades"))
 
 _times_of: dict[tuple, dict] = {}  # key -> check_case's times, kept for the units test
 _judged: set = set()  # keys check_case has seen (passed or failed)
@@ -291,17 +294,7 @@ def test_found_problem(name):
         assert abs(here - there) <= 1e-7 * here, f"{here!r} s, shifted {there!r} s"
 
 
-# Found by the last full slow run (2,400 problems, 3 failed; the code before this round's
-# connection and pair changes planned them): unconstrained C2 plans whose position jumps or
-# misses a via-point by 1.4e-9 .. 5e-8 of the joint's range (joints of tiny range, long
-# cruises). Open: strict, so the mark comes off with the fix.
-OPEN_SEEDS = {1754: "tiny_large", 3273: "tiny_large", 3306: "decades"}
-
-
-@pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS + tuple(
-    pytest.param(s, k, marks=pytest.mark.xfail(strict=True, reason="unconstrained C2: a position jump or via miss "
-                                               "of 1e-9 .. 5e-8 of a tiny range (open)"))
-    for s, k in OPEN_SEEDS.items()))
+@pytest.mark.parametrize(("seed", "kind"), FOUND_SEEDS)
 def test_found_generated_problem(seed, kind):
     case = sg.generate(seed, sg.FULL, kind=kind)
     run(case, ("found seed", seed))
