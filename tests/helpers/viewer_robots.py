@@ -10,11 +10,8 @@ from __future__ import annotations
 
 from xml.sax.saxutils import quoteattr
 
-import numpy as np
-
-from planner.checks.verify import verify
-from planner.trajectory import Trajectory
 from planner.wire import PlanRequest, plan_request
+from tests.helpers.responses import assert_pieces_verified
 
 UR5_MESHES = ("package://ur_description/meshes/ur5/visual/base.dae",
               "package://ur_description/meshes/ur5/visual/shoulder.dae",
@@ -73,11 +70,4 @@ def verified(b: dict):
 def assert_response_verified(out: dict, req: PlanRequest) -> None:
     """A response's own checks passed, and the verifier passes its pieces (in SI units)."""
     assert out["report"]["checks"]["ok"], out["report"]["checks"]["violations"]
-    breaks, coeffs, kinds = [], [], []
-    for joint, fj in zip(out["pieces"], req.unit_factors):
-        breaks.append(np.array([joint[0]["t0"]] + [p["t1"] for p in joint]))
-        coeffs.append(np.array([p["coeffs"] for p in joint]) * fj)
-        kinds.append([p["kind"] for p in joint])
-    traj = Trajectory(breaks, coeffs, kinds, np.array(out["via_times"]), out["joint_names"])
-    check = verify(traj, req.to_problem())
-    assert check.ok, check.violations
+    assert_pieces_verified(out, req)

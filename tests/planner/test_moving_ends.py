@@ -19,7 +19,7 @@ from planner.errors import InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
 from tests.helpers.plans import assert_verified
-from tests.server.test_edge_regressions import assert_pieces_verified
+from tests.helpers.responses import assert_pieces_verified
 
 
 def _original(continuity: str):

@@ -14,6 +14,7 @@ from planner.robots import builtin_names, get_robot, load_model, robot_from_urdf
 from planner.robots.model import Payload
 from planner.robots.urdf import MAX_URDF_CHARS
 from planner.wire import PlanRequest, plan_request
+from tests.helpers.responses import assert_pieces_verified
 from tests.helpers.urdf import (
     BILLION_LAUGHS,
     DOCTYPE_ONLY,
@@ -22,7 +23,6 @@ from tests.helpers.urdf import (
     THREE_JOINT_URDF,
     three_joint_request,
 )
-from tests.server.test_edge_regressions import assert_pieces_verified
 
 
 def three():

@@ -24,6 +24,7 @@ from planner.robots import PUMA600
 from planner.trajectory import Trajectory
 from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
 from tests.helpers.browser import app_with_client
+from tests.helpers.responses import assert_pieces_verified
 
 ZEROS = [0, 0, 0, 0, 0, 0]
 
@@ -84,19 +85,6 @@ def verified_response(body: dict):
     assert resp.report.checks.ok, resp.report.checks.violations
     assert_pieces_verified(resp.model_dump(mode="json"), req)
     return resp
-
-
-def assert_pieces_verified(out: dict, req: PlanRequest) -> None:
-    """The verifier on the response's own pieces (converted back to radians)."""
-    f = req.unit_factors  # per joint (a prismatic joint is in m whatever the units)
-    breaks, coeffs, kinds = [], [], []
-    for joint, fj in zip(out["pieces"], f):
-        breaks.append(np.array([joint[0]["t0"]] + [p["t1"] for p in joint]))
-        coeffs.append(np.array([p["coeffs"] for p in joint]) * fj)
-        kinds.append([p["kind"] for p in joint])
-    traj = Trajectory(breaks, coeffs, kinds, np.array(out["via_times"]), out["joint_names"])
-    check = verify(traj, req.to_problem())
-    assert check.ok, check.violations
 
 
 def run_cli(tmp_path, body: dict, *args: str) -> subprocess.CompletedProcess:

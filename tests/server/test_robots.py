@@ -13,6 +13,7 @@ import pytest
 
 from planner.wire import PlanRequest
 from tests.helpers.browser import app_with_client, running_service
+from tests.helpers.responses import assert_pieces_verified
 from tests.helpers.urdf import (
     BILLION_LAUGHS,
     EXTERNAL_ENTITY,
@@ -21,7 +22,6 @@ from tests.helpers.urdf import (
     THREE_JOINT_URDF,
     three_joint_request,
 )
-from tests.server.test_edge_regressions import assert_pieces_verified
 
 
 @pytest.fixture
