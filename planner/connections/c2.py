@@ -260,25 +260,28 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     return durs, cfs, total
 
 
+def _split(durs, jerks, i: int, k: int):
+    """The phases with phase i split in k pieces of equal length and the same jerk (the last
+    takes the rounding, so that the durations add up as before)."""
+    t = durs[i]
+    parts = [t / k] * (k - 1) + [t - (k - 1) * (t / k)]
+    return (np.concatenate([durs[:i], parts, durs[i + 1:]]),
+            np.concatenate([jerks[:i], [jerks[i]] * k, jerks[i + 1:]]))
+
+
 def _split_roomiest(durs, jerks, J):
     """The phase with the most room below the jerk limit (the longest of those) split in
-    three equal pieces of the same jerk."""
+    three."""
     room = np.abs(jerks) < J * (1.0 - 1e-6)
     i = int(np.argmax(np.where(room, durs, -1.0))) if room.any() else int(np.argmax(durs))
-    t = durs[i]
-    parts = [t / 3.0, t / 3.0, t - 2.0 * (t / 3.0)]
-    return (np.concatenate([durs[:i], parts, durs[i + 1:]]),
-            np.concatenate([jerks[:i], [jerks[i]] * 3, jerks[i + 1:]]))
+    return _split(durs, jerks, i, 3)
 
 
 def _at_least_three(durs, jerks):
-    """The same phases with the longest split so that there are at least three (three jerks
+    """The same phases with the longest halved until there are at least three (three jerks
     are what the end state's three components need)."""
     while len(durs) < 3:
-        i = int(np.argmax(durs))
-        t = durs[i]
-        durs = np.concatenate([durs[:i], [t / 2.0, t - t / 2.0], durs[i + 1:]])
-        jerks = np.concatenate([jerks[:i], [jerks[i], jerks[i]], jerks[i + 1:]])
+        durs, jerks = _split(durs, jerks, int(np.argmax(durs)), 2)
     return durs, jerks
 
 
