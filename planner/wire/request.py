@@ -62,6 +62,7 @@ class UrdfRobotModel(BaseModel):
     joint_limits: dict | None = Field(None, description="MoveIt's joint_limits.yaml as JSON: per joint "
                                       "has_/max_velocity, has_/max_acceleration, has_/max_jerk, "
                                       "has_position_limits, min_/max_position (SI units)")
+    _info: RobotInfo | None = PrivateAttr(None)  # parsed once per request (its validators all ask)
 
 
 class StateModel(BaseModel):
@@ -438,5 +439,7 @@ def _robot_info(robot) -> RobotInfo | None:
     if robot is None:
         return None
     if isinstance(robot, UrdfRobotModel):
-        return robot_from_urdf(robot.urdf, robot.name, robot.joints, robot.joint_limits)
+        if robot._info is None:
+            robot._info = robot_from_urdf(robot.urdf, robot.name, robot.joints, robot.joint_limits)
+        return robot._info
     return get_robot(robot)
