@@ -122,15 +122,18 @@ class ClampedSpline:
         _coeffs_kernel(th, M, self.h, coeffs)
         return th, coeffs
 
-    def solve(self, theta: np.ndarray, overwrite: bool = False):
+    def solve(self, theta: np.ndarray, overwrite: bool = False, ends=None):
         """The knot positions with the free ones filled in and the knot accelerations M,
-        both (m, K), for zero velocity and acceleration at both ends (the search's fits):
-        :meth:`fit` without the coefficients, which :func:`planner.ocqs.pairs.pair_coeffs`
-        computes for the pairs it needs (same operations). With ``overwrite`` the free
-        knots are filled in ``theta`` itself (a C-contiguous float array)."""
+        both (m, K), for the velocity and acceleration ``ends`` = (v0, a0, v1, a1) (K,)
+        each at both ends, zero by default (the search's fits): :meth:`fit` without the
+        coefficients, which :func:`planner.ocqs.pairs.pair_coeffs` computes for the pairs
+        it needs (same operations). With ``overwrite`` the free knots are filled in
+        ``theta`` itself (a C-contiguous float array)."""
         th = theta if overwrite else np.array(theta, dtype=float, copy=True)
-        z = np.zeros(th.shape[1])
-        return th, _solve_kernel(th, self.h, self._ends, *self._lu, z, z, z, z)
+        if ends is None:
+            z = np.zeros(th.shape[1])
+            ends = (z, z, z, z)
+        return th, _solve_kernel(th, self.h, self._ends, *self._lu, *ends)
 
 
 def _gtsv_factor(dl, d, du):

@@ -84,7 +84,7 @@ class Fitter:
         lo, hi = self.lower[cols], self.upper[cols]
         th = _shifted_knots(self.base, np.asarray(cols, np.int64), np.ascontiguousarray(o_same, float),
                             np.ascontiguousarray(o_apart, float), lo, hi)
-        th, M = self.spline.solve(th, overwrite=True)
+        th, M = self.spline.solve(th, overwrite=True, ends=self._spline_ends(cols))
         rows = np.arange(self.n) if rows is None else np.asarray(rows, np.int64)
         pc = pair_coeffs(th, M, self.h, rows)
         pairs, _ = build_pair_rows(pc, self.h, rows, self.n, self.vlim[cols], self.alim[cols], self.jlim[cols], lo,
@@ -95,6 +95,19 @@ class Fitter:
             boundary = PairSet(*(getattr(st, f.name)[rows][:, cols] for f in fields(PairSet)))
             pairs = pairs.select(moving, boundary)
         return pairs
+
+    def _spline_ends(self, cols):
+        """The layout spline's end conditions for the columns ``cols``: a moving start or
+        end clamps the spline to its state (Appendix A presets them; rest is the report's
+        special case), so the pairs after a moving start lie along its motion."""
+        if not self.moving.any():
+            return None
+        z = np.zeros(len(cols))
+        out = []
+        for state in (self.start, self.end):
+            for x in (state if state is not None else (None, None)):
+                out.append(z if x is None else np.ascontiguousarray(np.asarray(x, float)[cols]))
+        return tuple(out)
 
     def connection_times(self, pairs: PairSet, cols) -> np.ndarray:
         """Shortest connection between consecutive pairs, (n-1, K)."""

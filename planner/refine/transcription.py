@@ -176,15 +176,39 @@ class _Layout:
         return T, P, V, Aa, U
 
 
+@dataclass(frozen=True)
+class Ends:
+    """The boundary states (N,) each: velocity and acceleration at the start (v0, a0) and
+    at the end (v1, a1); rest by default. In C1 the accelerations are not states (the
+    control may jump at both ends) and stay zero here."""
+
+    v0: np.ndarray
+    a0: np.ndarray
+    v1: np.ndarray
+    a1: np.ndarray
+
+    @classmethod
+    def rest(cls, N: int) -> Ends:
+        z = np.zeros(N)
+        return cls(z, z, z, z)
+
+    @property
+    def moving(self) -> bool:
+        return bool(np.any(self.v0) or np.any(self.a0) or np.any(self.v1) or np.any(self.a1))
+
+    def joint(self, j: int) -> tuple[float, float, float, float]:
+        return float(self.v0[j]), float(self.a0[j]), float(self.v1[j]), float(self.a1[j])
+
+
 def _durations(T, S, N, shared):
     """Stretch durations as an (S, N) array."""
     return np.repeat(np.asarray(T, float)[:, None], N, axis=1) if shared else np.asarray(T, float)
 
 
-def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_est):
+def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_est, ends):
     """Variable bounds: limits tightened by TIGHTEN and divided per stretch by
-    ``stretch_scale`` (velocity / K, acceleration / K^2, jerk / K^3), via-points and rest
-    fixed.
+    ``stretch_scale`` (velocity / K, acceleration / K^2, jerk / K^3), via-points and the
+    boundary states ``ends`` (:class:`Ends`) fixed.
 
     Position bounds hold at the nodes only, so they are pulled in by A h^2 / 8, the most a
     path with |p''| <= A can bulge beyond the chord of a step of duration h (h_est (K, N),
@@ -208,7 +232,6 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     nodes = np.arange(0, K + 1, M)
     pl[nodes], pu[nodes] = via, via
     vb = f * V[None, :] / node_k * np.ones((K + 1, N))
-    vb[0] = vb[-1] = 0.0
     # A via-point on a position bound: the path touches the bound there, so it is at rest
     # and curves inward: v = 0, and the acceleration (C2: at the node; C1: the controls
     # of both adjacent steps) points away from the bound.
@@ -217,14 +240,18 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     on_hi[nodes] = via >= upper[None, :]
     on_lo[nodes] = via <= lower[None, :]
     vb[on_hi | on_lo] = 0.0
-    lo += [pl.T.ravel(), (-vb).T.ravel()]
-    hi += [pu.T.ravel(), vb.T.ravel()]
+    v_lo, v_hi = -vb, vb.copy()
+    v_lo[0] = v_hi[0] = ends.v0  # the boundary states are the problem's (rest by default)
+    v_lo[-1] = v_hi[-1] = ends.v1
+    lo += [pl.T.ravel(), v_lo.T.ravel()]
+    hi += [pu.T.ravel(), v_hi.T.ravel()]
     if c2:
         ab = f * A[None, :] / node_k ** 2 * np.ones((K + 1, N))
-        ab[0] = ab[-1] = 0.0
         ab_lo, ab_hi = -ab, ab.copy()
         ab_hi[on_hi] = 0.0
         ab_lo[on_lo] = 0.0
+        ab_lo[0] = ab_hi[0] = ends.a0
+        ab_lo[-1] = ab_hi[-1] = ends.a1
         ub = f * J[None, :] / ks ** 3 * np.ones((K, N))
         lo += [ab_lo.T.ravel(), (-ub).T.ravel()]
         hi += [ab_hi.T.ravel(), ub.T.ravel()]
@@ -239,7 +266,7 @@ def _bounds(lay: _Layout, via, V, A, J, lower, upper, T_min, stretch_scale, h_es
     return np.concatenate(lo), np.concatenate(hi)
 
 
-def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
+def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess, ends: Ends):
     """The starting point: a trajectory sampled at the nodes of its own via instants
     (OCQS's plan), or straight lines at constant speed over the given durations (cold)."""
     S, N, M, c2 = lay.S, lay.N, lay.M, lay.c2
@@ -260,7 +287,7 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
                 P[k * M:(k + 1) * M, j] = via[k, j] + s * (via[k + 1, j] - via[k, j])
                 Vv[k * M:(k + 1) * M, j] = (via[k + 1, j] - via[k, j]) / D[k, j]
             P[-1, j] = via[-1, j]
-            Vv[[0, -1], j] = 0.0
+            Vv[0, j], Vv[-1, j] = ends.v0[j], ends.v1[j]
     h = np.repeat(D / M, M, axis=0)
     U = np.diff(Aa, axis=0) / h if c2 else np.diff(Vv, axis=0) / h
     T0 = np.asarray(T_guess, float)
@@ -268,19 +295,21 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess):
         # the controls made exact (via-points, rest) and the states integrated from them:
         # the start satisfies the transcription's equalities
         for j in range(N):
-            U[:, j] = _exact_controls(U[:, j], h[:, j], via[:, j], c2)
-            c = _pieces(U[:, j], h[:, j], via[:, j], c2)
+            e = ends.joint(j)
+            U[:, j] = _exact_controls(U[:, j], h[:, j], via[:, j], c2, e)
+            c = _pieces(U[:, j], h[:, j], via[:, j], c2, e)
             P[:-1, j], Vv[:-1, j], Aa[:-1, j] = c[:, 0], c[:, 1], 2 * c[:, 2]
-            P[-1, j], Vv[-1, j], Aa[-1, j] = via[-1, j], 0.0, 0.0
+            P[-1, j], Vv[-1, j], Aa[-1, j] = via[-1, j], e[2], e[3]
     elif c2:
-        Aa[[0, -1]] = 0.0  # straight lines: at rest, no acceleration, at both ends
+        Aa[0], Aa[-1] = ends.a0, ends.a1  # straight lines: no acceleration but the boundary states
     return lay.pack(T0, P, Vv, Aa, U)
 
 
-def _exact_controls(u0, h, via_j, c2):
+def _exact_controls(u0, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
     """The controls nearest u0 (least norm) meeting joint j's via-points exactly, with the
-    step durations h fixed: position at every stretch end, rest at the end (and zero
-    acceleration in C2). Linear in the controls: E u = b."""
+    step durations h fixed: position at every stretch end, the end state (v1, a1) at the end
+    (C1: the velocity), from the start state (v0, a0) of ``ends`` = (v0, a0, v1, a1).
+    Linear in the controls: E u = b."""
     K = len(u0)
     M = K // (len(via_j) - 1)
     # From rest, control i (held over step i, of duration h_i, ending tau before node m)
@@ -299,7 +328,11 @@ def _exact_controls(u0, h, via_j, c2):
         rest = [hh * np.ones_like(tau)]
     S = len(m) - 1
     E = np.vstack([P[:S]] + [r[-1:] for r in rest]) * np.vstack([before[:S]] + [before[-1:]] * len(rest))
-    b = np.concatenate([via_j[1:] - via_j[0], np.zeros(len(rest))])
+    v0, a0, v1, a1 = ends
+    a0 = a0 if c2 else 0.0
+    tm = t[m[:S]]  # the via instants 1..n-1: what the start state alone carries the joint to
+    free = np.concatenate([via_j[0] + v0 * tm + a0 * tm ** 2 / 2, [v0 + a0 * t[-1]], [a0] if c2 else []])
+    b = np.concatenate([via_j[1:], [v1], [a1] if c2 else []]) - free
     r = b - E @ u0
     for _ in range(2):  # one more pass removes what rounding left of the first
         u0 = u0 + E.T @ np.linalg.lstsq(E @ E.T, r, rcond=None)[0]
@@ -307,13 +340,14 @@ def _exact_controls(u0, h, via_j, c2):
     return u0
 
 
-def _pieces(u, h, via_j, c2):
-    """Exact integration of joint j's controls: the step pieces as cubic coefficients, the
-    start of every stretch snapped to its via-point (it is there to rounding)."""
+def _pieces(u, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
+    """Exact integration of joint j's controls from its start state (``ends`` = (v0, a0,
+    v1, a1)): the step pieces as cubic coefficients, the start of every stretch snapped to
+    its via-point (it is there to rounding)."""
     K = len(u)
     M = K // (len(via_j) - 1)
     c = np.zeros((K, 4))
-    p, v, a = via_j[0], 0.0, 0.0
+    p, v, a = via_j[0], ends[0], (ends[1] if c2 else 0.0)
     for i in range(K):
         if i % M == 0:
             p = via_j[i // M]
@@ -327,20 +361,21 @@ def _pieces(u, h, via_j, c2):
     return c
 
 
-def _trajectory(D, U, via, M, c2, names) -> Trajectory:
+def _trajectory(D, U, via, M, c2, names, ends: Ends) -> Trajectory:
     """The exact plan of fixed stretch durations D (S, N) and controls U (K, N)."""
     S, N = D.shape
     breaks, coeffs, kinds, vts = [], [], [], []
     for j in range(N):
         h = np.repeat(D[:, j] / M, M)
-        if np.ptp(via[:, j]) == 0.0:  # a joint that never moves holds still exactly, not to the solver's 1e-17
+        e = ends.joint(j)
+        if np.ptp(via[:, j]) == 0.0 and not any(e):  # a joint that never moves holds still exactly, not to 1e-17
             u = np.zeros(len(h))
         else:
-            u = _exact_controls(U[:, j].copy(), h, via[:, j], c2)
+            u = _exact_controls(U[:, j].copy(), h, via[:, j], c2, e)
         vt = np.concatenate([[0.0], np.cumsum(D[:, j])])
         b = np.concatenate([vt[k] + np.arange(M) * D[k, j] / M for k in range(S)] + [[vt[-1]]])
         breaks.append(b)
-        coeffs.append(_pieces(u, np.diff(b), via[:, j], c2))
+        coeffs.append(_pieces(u, np.diff(b), via[:, j], c2, e))
         kinds.append(["refined"] * len(u))
         vts.append(vt)
     T = max(v[-1] for v in vts)
@@ -352,18 +387,26 @@ def _trajectory(D, U, via, M, c2, names) -> Trajectory:
     return Trajectory(breaks, coeffs, kinds, np.array(vts), list(names))
 
 
-def _dilation(traj: Trajectory, V, A, J) -> float:
+def _dilation(traj: Trajectory, V, A, J, steps: int | None = None):
     """The least time factor c >= 1 that brings every exact |v|, |a|, |j| within its limit:
-    t -> c t divides them by c, c^2, c^3."""
-    c = 1.0
+    t -> c t divides them by c, c^2, c^3. With ``steps``, one factor per stretch (S,)
+    instead: the pieces of stretch k are the joint's pieces k M .. k M + M - 1 (a dwell
+    after them is at rest)."""
+    S = traj.via_times.shape[1] - 1
+    c = np.ones(S)
     for j in range(traj.n_joints):
         cj, dur = np.asarray(traj.coeffs[j]), np.diff(traj.breaks[j])
+        k = np.minimum(np.arange(len(dur)) // (steps or len(dur)), S - 1)
         for d, L, p in ((1, V[j], 1), (2, A[j], 2), (3, J[j], 3)):
             lo, hi = poly.range_of(cj, 0.0, dur, d)
-            r = float(np.max(np.maximum(np.abs(lo), np.abs(hi)))) / L
-            if r > 1.0:
-                c = max(c, r ** (1.0 / p))
-    return c * (1 + 4e-15) if c > 1.0 else 1.0
+            r = np.maximum(np.abs(lo), np.abs(hi)) / L
+            if steps is None:
+                r = np.array([r.max()])
+                k = np.zeros(1, int)
+            over = r > 1.0
+            np.maximum.at(c, k[over], r[over] ** (1.0 / p))
+    c = np.where(c > 1.0, c * (1 + 4e-15), 1.0)
+    return c if steps is not None else float(c[0])
 
 
 def dilate(traj: Trajectory, c: float) -> Trajectory:
@@ -387,7 +430,7 @@ class Solution:
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
           T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0,
-          torque: tuple | None = None, torque_limit=None) -> Solution:
+          torque: tuple | None = None, torque_limit=None, ends: Ends | None = None, _rounds: int = 0) -> Solution:
     """One transcription solve and its exact, dilated plan.
 
     via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
@@ -398,9 +441,13 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     position bounds are pulled in between nodes (0: the bounds hold at the nodes only).
     ``torque`` = (robot, payload) with ``torque_limit`` (N,): the torque constrained inside
     the program (constrained mode only), at the nodes and mid-steps.
+    ``ends``: the boundary states (rest when None). A moving state is not dilated (t -> c t
+    would divide it by c): a stretch whose exact pieces leave a limit gets its limits lowered
+    by its own factor instead and the program is solved again from the answer.
     """
     via = np.asarray(via, float)
     n, N = via.shape
+    ends = Ends.rest(N) if ends is None else ends
     S, c2, shared = n - 1, continuity == "C2", mode == "constrained"
     lay = _Layout(S, N, steps, c2, shared)
     warm = start is not None or x0 is not None
@@ -418,10 +465,10 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
             if not shared and T0.ndim == 1:
                 T0 = np.repeat(T0[:, None], N, axis=1)
         T0 = np.maximum(T0, T_min)
-        x0 = _initial(lay, start, via, T0)
+        x0 = _initial(lay, start, via, T0, ends)
     D_est = _durations(lay.unpack(x0)[0], S, N, shared)
     h_est = margin * np.repeat(D_est / steps, steps, axis=0)
-    lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est)
+    lbx, ubx = _bounds(lay, via, V, A, J, lower, upper, T_min, scale, h_est, ends)
     x0 = np.clip(x0, lbx, ubx)
     torque = torque if shared else None
     lbg = ubg = 0.0
@@ -439,9 +486,22 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     x = np.asarray(res["x"]).ravel()
     T, _, _, _, U = lay.unpack(x)
     D = _durations(T, S, N, shared)
-    traj = _trajectory(D, U, via, steps, c2, names or [f"joint{j + 1}" for j in range(N)])
+    traj = _trajectory(D, U, via, steps, c2, names or [f"joint{j + 1}" for j in range(N)], ends)
+    status, iters = str(stats.get("return_status", "")), int(stats.get("iter_count", 0))
+    if ends.moving:
+        ck = _dilation(traj, V, A, J, steps)
+        if ck.max() > 1.0 and _rounds < EXCESS_ROUNDS:
+            sol = solve(via, V, A, J, lower, upper, continuity=continuity, mode=mode, steps=steps,
+                        stretch_scale=scale * np.where(ck > 1.0, ck * (1 + 1e-6), 1.0), x0=x, names=names,
+                        margin=margin, torque=torque, torque_limit=torque_limit, ends=ends, _rounds=_rounds + 1)
+            sol.iterations += iters
+            return sol
+        return Solution(traj, status, iters, 1.0, D, x)  # still over after the rounds: the verifier refuses it
     c = _dilation(traj, V, A, J)
-    return Solution(dilate(traj, c), str(stats.get("return_status", "")), int(stats.get("iter_count", 0)), c, D, x)
+    return Solution(dilate(traj, c), status, iters, c, D, x)
+
+
+EXCESS_ROUNDS = 3  # re-solves with a moving state, lowering the limits of a stretch whose exact pieces leave one
 
 
 TORQUE_ROUNDS = 10
@@ -482,7 +542,12 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
         return ocqs, rep
     start = Trajectory(ocqs.breaks, ocqs.coeffs, ocqs.kinds, np.asarray(ocqs.via_times)[:, keep], names)
     args = (via, lim.velocity, lim.acceleration, lim.jerk, lim.lower, lim.upper)
-    kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names)
+    c2 = problem.continuity == "C2"
+    N = via.shape[1]
+    acc = (lambda a: np.asarray(a, float)) if c2 else (lambda a: np.zeros(N))  # C1: no acceleration state
+    ends = Ends(np.asarray(problem.start_velocity, float), acc(problem.start_acceleration),
+                np.asarray(problem.end_velocity, float), acc(problem.end_acceleration))
+    kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names, ends=ends)
     if dyn is not None and problem.mode == "constrained" and problem.robot is not None:
         # the torque inside the program: the arm can fold while a joint accelerates
         kw.update(torque=(problem.robot, problem.payload), torque_limit=np.asarray(lim.torque, float))
@@ -550,7 +615,8 @@ def _torque_rounds(dyn, tau_lim, rate, sol: Solution, args, kw, rep: RefineRepor
         if rs.overall <= 1.0:
             return traj
         if it == TORQUE_ROUNDS:  # the same path, slowed everywhere by the worst factor
-            return dilate(traj, rs.overall * (1 + MARGIN))
+            # (not from a moving state, which the dilation would change: the verifier then refuses the plan)
+            return traj if kw["ends"].moving else dilate(traj, rs.overall * (1 + MARGIN))
         vt = np.asarray(traj.via_times)
         need = np.ones(S)
         for s_, j in zip(*np.nonzero(rs.factors > 1.0)):

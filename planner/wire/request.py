@@ -262,6 +262,13 @@ class PlanRequest(BaseModel):
                 if x is not None and len(x) != self.n_joints:
                     raise InvalidProblem(f"needs {self.n_joints} values (one per joint), got {len(x)}",
                                          field=f"{end}.{kind}")
+        timing = self.timing.min_duration is not None or self.timing.duration_quantum is not None
+        moving_end = self.end_state is not None and any(
+            any(x or []) for x in (self.end_state.velocity, self.end_state.acceleration))
+        if timing and moving_end:
+            raise InvalidProblem("a timing needs the plan to end at rest: a uniform slow-down would change the end "
+                                 "state and a hold at the end would stop it; leave timing out or end at rest",
+                                 field="timing")
         lower, upper = self.position_bounds_rad()
         f = self.unit_factors
         via = np.asarray(self.via_points, float) * f

@@ -80,11 +80,14 @@ class JointTrajectory(BaseModel):
 
 
 class TimingReport(BaseModel):
-    """The uniform slow-down of ``timing`` (t -> c t)."""
+    """The uniform slow-down of ``timing`` (t -> c t), or from a moving start the hold at the
+    end (a slow-down would change the start state)."""
 
     planned_time: float = Field(description="the plan's total time before the slow-down (s)")
     dilation: float = Field(description="c >= 1: velocities divided by c, accelerations by c^2, jerks by c^3")
     duration_quantum: float | None = None
+    dwell: float = Field(0.0, description="seconds the plan holds its last via-point at rest to meet the timing "
+                                          "(from a moving start state, which a slow-down would change)")
 
 
 class Report(BaseModel):
@@ -168,11 +171,34 @@ def timed(req: PlanRequest, result):
         k = max(1, math.ceil(target / q * (1 - 1e-12)))  # a target a rounding above k q is k q
         target = k * q
     c = max(1.0, target / T0)  # 1: T0 is already within rounding of the target
-    traj = _snap_end(dilate(result.trajectory, c), target) if c != 1.0 else result.trajectory
+    dwell = 0.0
+    if c == 1.0:
+        traj = result.trajectory
+    elif result.problem.moving_ends:
+        # t -> c t would divide the boundary states by c: the plan holds its last via-point
+        # instead (at rest there: a moving end state is refused with a timing)
+        traj, dwell, c = _held(result.trajectory, target), target - T0, 1.0
+    else:
+        traj = _snap_end(dilate(result.trajectory, c), target)
     check = verify(traj, result.problem)
     ms = result.compute_ms + (time.perf_counter() - t0) * 1e3
     return replace(result, trajectory=traj, verification=check, compute_ms=ms), TimingReport(
-        planned_time=T0, dilation=c, duration_quantum=q)
+        planned_time=T0, dilation=c, duration_quantum=q, dwell=dwell)
+
+
+def _held(traj: Trajectory, T: float) -> Trajectory:
+    """``traj`` with every joint holding its last position at rest until T (> its end)."""
+    breaks, coeffs, kinds = [], [], []
+    for b, cf, k in zip(traj.breaks, traj.coeffs, traj.kinds):
+        b, cf = np.asarray(b, float), np.asarray(cf, float)
+        last = cf[-1]
+        end = float(np.polyval(last[::-1], b[-1] - b[-2]))
+        breaks.append(np.append(b, T))
+        coeffs.append(np.vstack([cf, [end, 0.0, 0.0, 0.0]]))
+        kinds.append(list(k) + ["dwell"])
+    via = np.array(traj.via_times, float)
+    via[:, -1] = T  # the last via-point is held, so it is passed at the end too
+    return Trajectory(breaks, coeffs, kinds, via, traj.joint_names)
 
 
 def sample_rate_of(rate: float, quantum: float | None) -> float:

@@ -15,6 +15,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pydantic import ValidationError
 
+import planner.refine as refine_pkg
 from planner.errors import InvalidProblem, PlannerError
 from planner.plan import plan
 from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
@@ -113,16 +114,45 @@ def _rad_example() -> dict:
                                          "jerk": p.limits.jerk.tolist()}}
 
 
-def test_refine_from_a_moving_state_is_refused_not_ignored():
-    body = {**_rad_example(), "refine": True, "start_state": {"velocity": [0.1] * 6}}
-    with pytest.raises(InvalidProblem, match="refine"):
-        PlanRequest.model_validate(body).to_problem()
+needs_casadi = pytest.mark.skipif(not refine_pkg.available(), reason="the optional 'refine' extra (casadi) is missing")
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(data=st.data(), continuity=st.sampled_from(["C1", "C2"]), mode=st.sampled_from(["constrained",
-                                                                                       "unconstrained"]))
-def test_random_boundary_states_plan_verified_or_are_refused_naming_the_field(data, continuity, mode):
+@needs_casadi
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+@pytest.mark.parametrize("ts", [2.0, 5.0])
+def test_refine_from_a_moving_state_keeps_the_state_and_is_never_slower(continuity, ts):
+    req, original = _original(continuity)
+    body, state = _splice(req, original, ts)
+    ocqs = plan_request(PlanRequest.model_validate(body))
+    refined_req = PlanRequest.model_validate({**body, "refine": True})
+    refined = plan_request(refined_req)
+    assert refined.report.checks.ok, refined.report.checks.violations
+    assert_pieces_verified(refined.model_dump(mode="json"), refined_req)  # the verifier checks the start state
+    rep = refined.report.refine
+    assert refined.total_time <= ocqs.total_time
+    assert rep.kept == "refined" and rep.dilation == 1.0  # a moving state is never dilated
+    start = np.array([[p.coeffs[k] * (1 if k < 2 else 2) for k in range(3)] for p in (j[0] for j in refined.pieces)]).T
+    rows = 3 if continuity == "C2" else 2
+    np.testing.assert_array_less(np.abs(start[:rows] - state[:rows]) / np.maximum(np.abs(state[:rows]), 1.0), 1e-9)
+    assert refined.report.lower_bound <= refined.total_time
+
+
+@needs_casadi
+def test_refine_to_a_moving_end_state_arrives_in_that_state():
+    body = {**_rad_example(), "refine": True, "continuity": "C2",
+            "end_state": {"velocity": [0.2, -0.1, 0.0, 0.3, 0.0, -0.2], "acceleration": [0.5, 0, 0, -0.5, 0, 0]}}
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert resp.report.refine.kept == "refined"
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+    end = np.array([[np.polyval(np.polyder(np.asarray(p.coeffs)[::-1], k), p.t1 - p.t0) for k in (1, 2)]
+                    for p in (j[-1] for j in resp.pieces)]).T
+    np.testing.assert_allclose(end[0], body["end_state"]["velocity"], atol=1e-9)
+    np.testing.assert_allclose(end[1], body["end_state"]["acceleration"], atol=1e-9)
+
+
+def _random_states_case(data, continuity, mode, refine=False):
     N = 3
     V, A, J = np.array([1.0, 2.0, 0.5]), np.array([2.0, 1.0, 3.0]), np.array([10.0, 5.0, 20.0])
     via = np.array(data.draw(st.lists(st.lists(st.floats(-2, 2), min_size=N, max_size=N), min_size=2, max_size=5)))
@@ -135,7 +165,7 @@ def test_random_boundary_states_plan_verified_or_are_refused_naming_the_field(da
             "limits": {"velocity": V.tolist(), "acceleration": A.tolist(), "jerk": J.tolist(),
                        "position": {"lower": [-3.0] * N, "upper": [3.0] * N}},
             "start_state": {"velocity": v0.tolist(), "acceleration": a0.tolist()},
-            "end_state": {"velocity": v1.tolist(), "acceleration": a1.tolist()}}
+            "end_state": {"velocity": v1.tolist(), "acceleration": a1.tolist()}, "refine": refine}
     try:
         req = PlanRequest.model_validate(body)
         resp = plan_request(req)
@@ -146,3 +176,58 @@ def test_random_boundary_states_plan_verified_or_are_refused_naming_the_field(da
     assert resp.report.checks.ok, resp.report.checks.violations
     assert_pieces_verified(resp.model_dump(mode="json"), req)
     assert resp.report.lower_bound <= resp.total_time
+    if refine:  # never slower than OCQS's own plan of the same request
+        assert resp.report.refine.refined_time > 0.0 or resp.report.refine.reason
+        assert resp.total_time <= resp.report.refine.ocqs_time
+
+
+STATES = dict(data=st.data(), continuity=st.sampled_from(["C1", "C2"]),
+              mode=st.sampled_from(["constrained", "unconstrained"]))
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**STATES)
+def test_random_boundary_states_plan_verified_or_are_refused_naming_the_field(data, continuity, mode):
+    _random_states_case(data, continuity, mode)
+
+
+@needs_casadi
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**STATES)
+def test_random_boundary_states_refined_are_verified_and_never_slower(data, continuity, mode):
+    _random_states_case(data, continuity, mode, refine=True)
+
+
+@needs_casadi
+@pytest.mark.slow
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**STATES)
+def test_many_random_boundary_states_refined(data, continuity, mode):
+    _random_states_case(data, continuity, mode, refine=True)
+
+
+@pytest.mark.parametrize("timing", [{"min_duration": 30.0}, {"duration_quantum": 0.004}])
+def test_a_timing_from_a_moving_start_holds_the_end_and_keeps_the_start_state(timing):
+    # a uniform slow-down (t -> c t) would divide the start velocity by c: the plan holds its
+    # last via-point at rest instead
+    req, original = _original("C1")
+    body, state = _splice(req, original, 2.0)
+    timed_req = PlanRequest.model_validate({**body, "timing": timing})
+    resp = plan_request(timed_req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), timed_req)
+    rep = resp.report.timing
+    assert rep.dilation == 1.0 and rep.dwell > 0.0
+    if "min_duration" in timing:
+        assert resp.total_time == 30.0
+    else:
+        k = round(resp.total_time / 0.004)
+        assert abs(resp.total_time - k * 0.004) <= 1e-12 and k * 0.004 >= rep.planned_time
+    assert all(j[-1].kind == "dwell" for j in resp.pieces)
+
+
+def test_a_timing_with_a_moving_end_is_a_422_naming_timing():
+    body = {**_rad_example(), "end_state": {"velocity": [0.1] * 6}, "timing": {"min_duration": 30.0}}
+    with pytest.raises((ValidationError, InvalidProblem)) as exc:
+        PlanRequest.model_validate(body)
+    assert "timing" in str(exc.value) and "end at rest" in str(exc.value)
