@@ -180,9 +180,6 @@ class Problem:
                 what = "cannot stop before" if end == "start" else "cannot come from inside"
                 raise InvalidProblem(f"joint {j}: at velocity {v[j]:.6g} it {what} a position bound under its "
                                      f"acceleration limit (it needs {stop[j]:.6g})", field=f"{end}_state.velocity")
-        if self.mode == "unconstrained" and np.any(self.end_velocity):
-            raise InvalidProblem("a moving end state in unconstrained mode is not built yet (a joint that finishes "
-                                 "early waits at rest there); use constrained mode", field="end_state")
 
     @property
     def moving_ends(self) -> bool:

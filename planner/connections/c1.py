@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numba import njit
 
-from .table import Connection, ConnectionTable, Timing, connection_limits
+from .table import Connection, ConnectionTable, Timing, connection_limits, ends_moving, no_dwell
 
 if TYPE_CHECKING:
     from ..ocqs.pairs import PairSet
@@ -510,6 +510,7 @@ def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
     T = float(own.max())
     conn = cmin.copy()
     dwell = np.zeros(N)
+    moving = ends_moving(pairs)
     for j in range(N):
         extra = T - own[j]
         if extra <= 0 or n < 2:
@@ -530,6 +531,8 @@ def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
                     left = 0.0
                     break
         dwell[j] = left if left > 1e-9 * max(T, 1.0) else 0.0
+        if dwell[j] and moving[j]:
+            raise no_dwell(j, n, left)
     seg = np.vstack([after[:-1] + conn + before[1:]])  # (n-1, N) per-joint stretch times
     via = np.concatenate([np.zeros((1, N)), np.cumsum(seg, axis=0)]).T
     return Timing(conn, via, dwell, T, own)

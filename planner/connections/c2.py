@@ -19,7 +19,7 @@ import numpy as np
 from ruckig import InputParameter, Result, Ruckig, RuckigError, Trajectory
 
 from .. import poly
-from .table import ConnectionTable, NoConnection, Timing
+from .table import ConnectionTable, NoConnection, Timing, ends_moving, no_dwell
 
 if TYPE_CHECKING:
     from ..ocqs.pairs import PairSet
@@ -411,6 +411,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
     T = float(own.max())
     conn = cmin.copy()
     dwell = np.zeros(N)
+    moving = ends_moving(pairs, ends.a_start[-1])
     for j in range(N):
         extra = T - own[j]
         if extra <= 0:
@@ -423,7 +424,16 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
             if got - cmin[k, j] <= left * (1 + 1e-12):
                 conn[k, j] = got
                 left -= got - cmin[k, j]
+        if moving[j] and left > 1e-9 * max(T, 1.0):  # it cannot wait at rest at the end: all on one connection
+            for k in range(n - 2, -1, -1):
+                want = conn[k, j] + left
+                if _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j]) <= want * (1 + 1e-12):
+                    conn[k, j] = want
+                    left = 0.0
+                    break
         dwell[j] = left if left > 1e-9 * max(T, 1.0) else 0.0
+        if dwell[j] and moving[j]:
+            raise no_dwell(j, n, left)
     seg = after[:-1] + conn + before[1:]
     via = np.concatenate([np.zeros((1, N)), np.cumsum(seg, axis=0)]).T
     return Timing(conn, via, dwell, T, own)

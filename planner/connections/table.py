@@ -30,6 +30,24 @@ class Timing:
     own_totals: np.ndarray  # (N,) each joint's own minimum with these pairs
 
 
+def ends_moving(pairs, a_last=None) -> np.ndarray:
+    """(N,) True for the joints whose last pair is a boundary state that is not rest (a
+    moving end: a pair of no duration carrying the velocity, or in C2 with ``a_last`` the
+    acceleration): such a joint cannot spend spare time at rest on the last via-point."""
+    last = pairs.duration[-1] == 0.0
+    moving = pairs.v_start[-1] != 0.0
+    if a_last is not None:
+        moving = moving | (np.asarray(a_last) != 0.0)
+    return last & moving
+
+
+def no_dwell(j: int, n: int, left: float):
+    """The refusal when a joint ending in a moving state would have to wait at rest."""
+    return InfeasibleProblem(f"joint {j} ends moving but cannot take {left:.6g} s of the other joints' time on its "
+                             f"connections (unconstrained mode: it would have to wait at rest on the last via-point)",
+                             joint=j, via_point=n - 2)
+
+
 def connection_limits(vlim, alim, n: int, N: int):
     """Velocity and acceleration limits of every connection, (n-1, N): the joints' limits
     (N,), or per-connection limits lowered by the dynamic scaling (section III.7)."""

@@ -534,6 +534,12 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     # Both bounds are theorems (docs/ALGORITHM.md, "Lower bound"): a plan within 1e-8 of its bound (the
     # bound allows a few 1e-9 for the verifier's own tolerances) is optimal to that and kept.
     at_bound = ocqs.total_time <= lower_bound * (1 + 1e-8)
+    if problem.mode == "unconstrained" and (np.any(problem.end_velocity) or np.any(problem.end_acceleration)):
+        # its program lets every joint finish at its own time and wait at rest: not to a moving end
+        rep.reason = "not refined: unconstrained mode to a moving end state (the refinement's joints would finish " \
+                     "at their own times and wait at rest)"
+        rep.compute_ms = (time.perf_counter() - t0) * 1e3
+        return ocqs, rep
     if at_bound or size > MAX_STEPS:
         rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
                       f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "

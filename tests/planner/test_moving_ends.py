@@ -152,6 +152,25 @@ def test_refine_to_a_moving_end_state_arrives_in_that_state():
     np.testing.assert_allclose(end[1], body["end_state"]["acceleration"], atol=1e-9)
 
 
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+def test_unconstrained_to_a_moving_end_ends_every_joint_at_once_in_its_state(continuity):
+    # unconstrained: each joint's via instants are its own, but none may wait at rest at the
+    # end when its end state moves: the spare time goes onto its connections
+    body = {**_rad_example(), "mode": "unconstrained", "continuity": continuity,
+            "end_state": {"velocity": [0.2, -0.1, 0.0, 0.3, 0.0, -0.2],
+                          "acceleration": [0.5, 0, 0, -0.5, 0, 0] if continuity == "C2" else None}}
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+    moving = np.array(body["end_state"]["velocity"]) != 0
+    assert not any(j[-1].kind == "dwell" for j, m in zip(resp.pieces, moving) if m)
+    assert len({round(j[-1].t1, 9) for j in resp.pieces}) == 1
+    end_v = [np.polyval(np.polyder(np.asarray(j[-1].coeffs)[::-1]), j[-1].t1 - j[-1].t0) for j in resp.pieces]
+    np.testing.assert_allclose(end_v, body["end_state"]["velocity"], atol=1e-9)
+    assert not np.allclose(np.asarray(resp.via_times)[:, 1], np.asarray(resp.via_times)[0, 1])  # unconstrained
+
+
 def _random_states_case(data, continuity, mode, refine=False):
     N = 3
     V, A, J = np.array([1.0, 2.0, 0.5]), np.array([2.0, 1.0, 3.0]), np.array([10.0, 5.0, 20.0])
@@ -159,8 +178,8 @@ def _random_states_case(data, continuity, mode, refine=False):
     frac = st.floats(-1.0, 1.0)
     v0 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * V
     a0 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * A
-    v1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * V if mode == "constrained" else np.zeros(N)
-    a1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * A if mode == "constrained" else np.zeros(N)
+    v1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * V
+    a1 = np.array(data.draw(st.lists(frac, min_size=N, max_size=N))) * A
     body = {"robot": None, "via_points": via.tolist(), "mode": mode, "continuity": continuity, "sample_rate": 0,
             "limits": {"velocity": V.tolist(), "acceleration": A.tolist(), "jerk": J.tolist(),
                        "position": {"lower": [-3.0] * N, "upper": [3.0] * N}},
@@ -231,3 +250,10 @@ def test_a_timing_with_a_moving_end_is_a_422_naming_timing():
     with pytest.raises((ValidationError, InvalidProblem)) as exc:
         PlanRequest.model_validate(body)
     assert "timing" in str(exc.value) and "end at rest" in str(exc.value)
+
+
+@pytest.mark.slow
+@settings(max_examples=2000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(**STATES)
+def test_many_random_boundary_states(data, continuity, mode):
+    _random_states_case(data, continuity, mode)
