@@ -16,7 +16,7 @@ import json
 import os
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -63,9 +63,15 @@ class Settings(BaseSettings):
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list,
                                                          description="origins allowed by CORS (none by default)")
     planning_workers: int = Field(default_factory=_default_workers, ge=1, le=64,
-                                  description="threads that compute plans")
-    max_queued_plans: int = Field(512, ge=0, description="requests that may wait for a planning thread; more is 503")
-    queue_timeout: float = Field(120.0, gt=0, description="seconds a request may wait for a planning thread; then 503")
+                                  description="plans computed at once (one worker process or thread each)")
+    planning_pool: Literal["processes", "threads"] = Field(
+        "processes", description="where plans compute: worker processes (every core; a plan past the budget is "
+                                 "stopped, its process replaced) or threads of the server (one core's worth: the "
+                                 "interpreter lock; a plan past the budget runs on to its end)")
+    max_queued_plans: int = Field(512, ge=0, description="requests that may wait for a planning worker; more is 503")
+    queue_timeout: float = Field(120.0, gt=0, description="seconds a request may wait for a planning worker; then 503")
+    gzip_min_bytes: int = Field(1024, ge=0, description="responses of at least this many bytes are gzipped for a "
+                                                        "client that sends Accept-Encoding: gzip; 0: never")
     stored_plans: int = Field(32, ge=0, description="recent plans kept for GET /plans/{id}")
     stored_plans_bytes: int = Field(256 << 20, ge=0, description="bound of the kept plans (bytes of JSON)")
     plan_max_age: float = Field(7 * 24 * 3600.0, gt=0, description="seconds a plan is kept at most")

@@ -6,7 +6,8 @@
   for errors of the request as a whole; here inputs are echoed only when small and finite.
 - :class:`planner.errors.PlannerError` (an infeasible or invalid problem found while
   planning): 422 with ``{"detail": message}``.
-- the planning pool's timeout and busy errors, and a plan store that does not answer (a Redis
+- the planning pool's timeout and busy errors, a planning process that died while planning,
+  and a plan store that does not answer (a Redis
   that is down): 503 with ``{"detail": message}``.
 - a body FastAPI cannot even decode (not UTF-8, nested too deep for the JSON parser):
   FastAPI answers 400; the contract wants 422 for every malformed request, so it is a 422
@@ -26,7 +27,7 @@ from starlette.exceptions import HTTPException
 
 from planner.errors import PlannerError
 
-from .services.planning import ClientGone, PlanningTimeout, ServerBusy
+from .services.planning import ClientGone, PlanningTimeout, ServerBusy, WorkerLost
 from .services.store import StoreUnavailable
 
 _MAX_ECHO = 200  # characters of an offending string echoed back
@@ -88,5 +89,6 @@ def install(app: FastAPI) -> None:
     app.add_exception_handler(PlannerError, planner_error)
     app.add_exception_handler(PlanningTimeout, planning_unavailable)
     app.add_exception_handler(ServerBusy, planning_unavailable)
+    app.add_exception_handler(WorkerLost, planning_unavailable)  # its process is replaced: a retry is served
     app.add_exception_handler(StoreUnavailable, planning_unavailable)
     app.add_exception_handler(ClientGone, planning_unavailable)  # nobody is left to read it

@@ -11,6 +11,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 from fastapi.middleware.cors import CORSMiddleware
+from fastapi.middleware.gzip import GZipMiddleware
 from fastapi.staticfiles import StaticFiles
 from pydantic import ValidationError
 
@@ -23,7 +24,7 @@ from .middleware import BodySizeLimit, ErrorGuard, RequireApiKey
 from .routers import health, page, plan, plans, robots
 from .services.auth import ApiKeys, exposure_problems
 from .services.follow import StoreFollower
-from .services.planning import PlanningPool
+from .services.planning import PlanningPool, warm_up
 from .services.robots import open_registry
 from .services.store import StoreConfigError, open_store
 from .services.viewer import plan_the_example, start_viewer
@@ -49,12 +50,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             except Exception:  # a broken robot model must not stop the others from being served
                 log.exception("cannot load robot %r", name)
         app.state.pool = PlanningPool(settings.planning_workers, settings.plan_time_budget,
-                                      settings.max_queued_plans, settings.queue_timeout)
+                                      settings.max_queued_plans, settings.queue_timeout, settings.planning_pool)
+        if settings.planning_pool == "processes":  # served once every process is warm
+            await asyncio.to_thread(app.state.pool.start)
         app.state.store = await asyncio.to_thread(open_store, settings)
         app.state.robots = await asyncio.to_thread(open_registry, settings)
         add_resolver(app.state.robots.resolve)
-        log.info("ocqs %s: %d planning threads, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
-                 settings.planning_workers, settings.plan_time_budget, settings.max_request_bytes,
+        log.info("ocqs %s: %d planning %s, time budget %g s, body limit %d bytes, plans in %s, %s", __version__,
+                 settings.planning_workers, settings.planning_pool, settings.plan_time_budget,
+                 settings.max_request_bytes,
                  _store_where(settings), f"{len(settings.api_keys)} API keys" if settings.api_keys else "no API key")
         app.state.viewer = start_viewer(settings) if settings.viewer else None
         app.state.follower = None
@@ -64,8 +68,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         example = None
         if app.state.viewer is not None and settings.viewer_example:
             example = asyncio.create_task(plan_the_example(app))
-        else:  # load the planner's compiled kernels now, not during the first request
-            example = asyncio.create_task(asyncio.to_thread(_warm_up))
+        elif settings.planning_pool == "threads":  # load the planner's compiled kernels now, not in the first request
+            example = asyncio.create_task(asyncio.to_thread(warm_up))
         try:
             yield
         finally:
@@ -88,12 +92,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=page.STATIC), name="static")
     # Added innermost first: ErrorGuard wraps everything, CORS headers go on 401s and 413s too,
-    # and no body is read before the key is checked.
+    # and no body is read before the key is checked. gzip for a client that accepts it, at level
+    # 1: a plan's JSON (1.4 MB for the report's case at 100 Hz) shrinks 3.1 x in 13 ms, where
+    # level 9 takes 7 x longer for 8 % less (Starlette compresses a large body in a thread).
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(RequireApiKey, keys=ApiKeys(settings.api_keys))
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["*"], expose_headers=["X-Plan-Id"])
+    if settings.gzip_min_bytes > 0:
+        app.add_middleware(GZipMiddleware, minimum_size=settings.gzip_min_bytes, compresslevel=1)
     app.add_middleware(ErrorGuard)
     app.openapi = lambda: _openapi_with_the_example(app)
     return app
@@ -106,16 +114,6 @@ def _store_where(settings: Settings) -> str:
     if url.startswith("sqlite:"):
         return str(sqlite_path(url, settings.data_dir))
     return redact_url(url)
-
-
-def _warm_up() -> None:
-    """Plan a tiny problem once: the first plan of a process loads the compiled kernels."""
-    from planner import Limits, Problem, plan
-
-    try:
-        plan(Problem([[0.0], [1.0], [0.5]], Limits([1.0], [1.0], [1.0], [-2.0], [2.0])))
-    except Exception:  # never stop the server for this
-        log.exception("warm-up plan failed")
 
 
 def _openapi_with_the_example(app: FastAPI) -> dict:

@@ -343,7 +343,9 @@ async def test_planning_past_the_time_budget_is_503():
 
 @pytest.fixture
 def gated_planning(monkeypatch):
-    """Plans wait for ``gate.set()`` before computing: planning that lasts as long as a test wants."""
+    """Plans wait for ``gate.set()`` before computing: planning that lasts as long as a test wants
+    (in the planning threads of this process: the tests using it run with OCQS_PLANNING_POOL=threads;
+    tests/server/test_planning_pool.py has the processes' own)."""
     gate = threading.Event()
     real_plan = planning.plan
 
@@ -371,7 +373,7 @@ async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
 
 @pytest.mark.anyio
 async def test_health_answers_while_a_plan_is_computing(gated_planning):
-    async with app_client() as c:
+    async with app_client(planning_pool="threads") as c:
         post = asyncio.create_task(c.post("/plan", json=PUMA_EXAMPLE))
         h = await wait_for_health(c, plans_running=1)
         assert h["status"] == "ok"
@@ -382,7 +384,7 @@ async def test_health_answers_while_a_plan_is_computing(gated_planning):
 
 @pytest.mark.anyio
 async def test_a_burst_waits_for_the_planning_thread_instead_of_failing(gated_planning):
-    async with app_client(planning_workers=1, plan_time_budget=10) as c:
+    async with app_client(planning_pool="threads", planning_workers=1, plan_time_budget=10) as c:
         posts = [asyncio.create_task(c.post("/plan", json=quick())) for _ in range(6)]
         await wait_for_health(c, plans_running=1, plans_waiting=5)
         gated_planning.set()
@@ -392,7 +394,7 @@ async def test_a_burst_waits_for_the_planning_thread_instead_of_failing(gated_pl
 
 @pytest.mark.anyio
 async def test_a_full_queue_is_503_at_once(gated_planning):
-    async with app_client(planning_workers=1, max_queued_plans=1) as c:
+    async with app_client(planning_pool="threads", planning_workers=1, max_queued_plans=1) as c:
         first = asyncio.create_task(c.post("/plan", json=quick()))
         second = asyncio.create_task(c.post("/plan", json=quick()))
         await wait_for_health(c, plans_running=1, plans_waiting=1)
@@ -424,7 +426,7 @@ async def test_an_unexpected_error_is_a_clean_500(monkeypatch, caplog):
         raise RuntimeError("secret internals")
 
     monkeypatch.setattr(planning, "plan", broken)
-    async with app_client() as c:
+    async with app_client(planning_pool="threads") as c:
         resp = await c.post("/plan", json=PUMA_EXAMPLE)
         assert resp.status_code == 500
         detail = resp.json()["detail"]
