@@ -51,7 +51,9 @@ class _Solver:
         self.otg = Ruckig(1)
         self.inp = InputParameter(1)
 
-    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None) -> Profile:
+    def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None, full: bool = True) -> Profile | float:
+        """Ruckig's profile (``full``) or only its duration (no arrays built: what the
+        minimum durations and the synchronisation ask for, the same solve)."""
         # Ruckig rejects a state on its limit by a rounding error; pull such states inside
         # by 1e-12 relative (far below the verifier's continuity tolerance).
         va, vb = (min(max(x, -V * _IN), V * _IN) for x in (va, vb))
@@ -73,7 +75,7 @@ class _Solver:
         sigma = max(1.0, est / LONG)
         for _ in range(4):
             try:
-                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma)
+                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full)
             except _TooLong:
                 sigma *= 100.0
             except _Numerical as exc:
@@ -82,14 +84,14 @@ class _Solver:
                 # the same problem in time frames where it lasts about one unit is solved.
                 for frame in (est, 10.0 * est, 0.1 * est):
                     try:
-                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame)
+                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame, full)
                     except (_Numerical, _TooLong):
                         continue
                 raise NoConnection(str(exc)) from None
         raise NoConnection(f"no jerk-limited connection: Ruckig cannot represent a profile of "
                            f"{est:.3g} s even in a time frame {sigma:.3g} x faster")
 
-    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma) -> Profile:
+    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full=True) -> Profile | float:
         inp = self.inp
         sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
         inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * sv], [aa * sa]
@@ -115,6 +117,8 @@ class _Solver:
             raise _Numerical(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
                                f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
                                f"({r})")
+        if not full:
+            return float(traj.duration) * sigma
         f = 1.0 / s
         return Profile(float(traj.duration) * sigma, np.array(prof.t[:7]) * sigma,
                        np.array(prof.j[:7]) * (f / sigma ** 3), pa + np.array(prof.p[:7]) * f,
@@ -180,7 +184,7 @@ def _end_position(prof: Profile, pa, va, aa) -> float:
 
 def min_time(pa, va, aa, pb, vb, ab, V, A, J) -> float:
     """Shortest duration of a jerk-limited connection."""
-    return float(_solver().solve(pa, va, aa, pb, vb, ab, V, A, J).duration)
+    return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None, full=False)
 
 
 
@@ -195,6 +199,19 @@ def _profile(T, pa, va, aa, pb, vb, ab, V, A, J) -> Profile:
         c = T / fast.duration if fast.duration > 0 else 1.0
         return fast if c <= 1.0 else Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
     return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
+
+
+def duration(T, pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    """The duration :func:`profile` would give the connection asked for T (T, or past a
+    blocked interval the next feasible one), without building its pieces: what the
+    synchronisation and the pair selection need."""
+    if T > 0 and pa == pb and va == vb == aa == ab == 0.0:
+        return float(T)
+    if T > 0 and va == vb == aa == ab == 0.0:  # rest to rest: the shortest move slowed down (_profile)
+        d = max(float(T), min_time(pa, va, aa, pb, vb, ab, V, A, J))
+    else:
+        d = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None, full=False)
+    return float(T) if T > 0 and abs(d - T) <= 1e-9 * T else float(d)
 
 
 def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
@@ -368,7 +385,7 @@ class _Ends:
 
 
 def _duration(T, ends, V, A, J) -> float:
-    return profile(T, *ends, V, A, J)[2]
+    return duration(T, *ends, V, A, J)
 
 
 def _tagged(f, k, j, *args):

@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from .. import poly
-from ..connections.c2 import min_time, profile
+from ..connections.c1 import min_time_scalar as c1_min_time
+from ..connections.c2 import duration, min_time
 from ..connections.table import NoConnection
 from .pairs import PairSet
 
@@ -74,62 +75,118 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
     opts = [[[_Pair(s, k, j, n, i) for i, s in enumerate(sets)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
 
+    shortest: dict = {}  # Ruckig's minimum durations, once per pair of options
+    timed: dict = {}  # and its feasible durations at the durations asked for
+
     def conn(a: _Pair, b: _Pair, j: int) -> float:
-        try:
-            return min_time(a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])
-        except NoConnection:  # a state that cannot be braked within the limits
-            return np.inf
+        key = (a.idx, a.src, b.src)
+        t = shortest.get(key)
+        if t is None:
+            try:
+                t = min_time(a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])
+            except NoConnection:  # a state that cannot be braked within the limits
+                t = np.inf
+            shortest[key] = t
+        return t
+
+    def conn_below(a: _Pair, b: _Pair, j: int) -> float:
+        """At most the jerk-limited connection's minimum duration: the acceleration-limited
+        one's (a jerk-limited connection is one of the double integrator's under the same V
+        and A), less a relative 1e-9 for Ruckig's precision. Only prunes candidates."""
+        return c1_min_time(a.pe, a.ve, b.ps, b.vs, vlim[j], alim[j]) * (1.0 - 1e-9)
 
     def stretch(k: int, j: int, a: _Pair, b: _Pair) -> float:
         return a.after + conn(a, b, j) + b.before
 
-    def synced(k: int, j: int, a: _Pair, b: _Pair, others: float) -> float:
-        """Stretch k's duration for all joints if joint j's pairs are a and b: at least the
-        others' and joint j's shortest, and past any blocked interval of j's connection."""
+    def synced(j: int, a: _Pair, b: _Pair, others: float, exact: bool = True) -> float:
+        """A stretch's duration for all joints if joint j's pairs are a and b: at least the
+        others' and joint j's shortest, and (``exact``) past any blocked interval of j's
+        connection; without ``exact`` a lower bound of it that needs no fixed-duration
+        solve (the blocked intervals ignored)."""
         fixed = a.after + b.before
         t = conn(a, b, j)
         if not np.isfinite(t):
             return np.inf
         want = max(others, fixed + t) - fixed
-        if want > t * (1 + 1e-12):
-            try:
-                want = profile(want, a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])[2]
-            except NoConnection:  # Ruckig found no profile of that duration
-                return np.inf
+        if exact and want > t * (1 + 1e-12):
+            key = (a.idx, a.src, b.src, want)
+            got = timed.get(key)
+            if got is None:
+                try:
+                    got = duration(want, a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])
+                except NoConnection:  # Ruckig found no profile of that duration
+                    got = np.inf
+                timed[key] = got
+            want = got
         return max(others, fixed + want)
 
     st = np.array([[stretch(k, j, cur[k][j], cur[k + 1][j]) for j in range(N)] for k in range(n - 1)])
+    # A pair's judgement depends only on rows k-1, k and k+1 (its neighbours and the two
+    # stretches it belongs to): it is judged again only when one of them changed since its
+    # last judgement (otherwise it would come to the same decision: keep its pair).
+    tick = 1
+    changed = np.ones(n + 2, np.int64)  # tick of the last change of row k (shifted by one)
+    judged = np.zeros((n, N), np.int64)
     for _ in range(MAX_SWEEPS):
         gained = False
         for k in range(n):
             for j in range(N):
-                def cost(c: _Pair) -> tuple[float, float | None, float | None]:
-                    sp = stretch(k - 1, j, cur[k - 1][j], c) if k > 0 else None
-                    sn = stretch(k, j, c, cur[k + 1][j]) if k < n - 1 else None
-                    if mode == "unconstrained":
-                        return (sp or 0.0) + (sn or 0.0), sp, sn
-                    total = 0.0
-                    if sp is not None:
-                        total += synced(k - 1, j, cur[k - 1][j], c, np.delete(st[k - 1], j).max() if N > 1 else 0.0)
-                    if sn is not None:
-                        total += synced(k, j, c, cur[k + 1][j], np.delete(st[k], j).max() if N > 1 else 0.0)
-                    return total, sp, sn
+                if judged[k, j] > changed[k:k + 3].max():
+                    continue
+                tick += 1
+                judged[k, j] = tick
+                sides = [kk for kk in (k - 1, k) if 0 <= kk < n - 1]  # the stretches pair k belongs to
+                others = {kk: (np.delete(st[kk], j).max() if N > 1 else 0.0) for kk in sides}
 
-                base, _, _ = cost(cur[k][j])
-                best = None
+                def ends(c: _Pair, kk: int):
+                    return (cur[kk][j], c) if kk < k else (c, cur[kk + 1][j])
+
+                def cost(c: _Pair, exact: bool = True) -> float:
+                    if mode == "unconstrained":
+                        return sum(stretch(kk, j, *ends(c, kk)) for kk in sides)
+                    return sum(synced(j, *ends(c, kk), others[kk], exact) for kk in sides)
+
+                def cost_below(c: _Pair) -> float:
+                    """A lower bound of cost(c) without Ruckig (conn_below for conn)."""
+                    total = 0.0
+                    for kk in sides:
+                        a, b = ends(c, kk)
+                        own = a.after + conn_below(a, b, j) + b.before
+                        total += own if mode == "unconstrained" else max(own, others[kk])
+                    return total
+
+                if mode != "unconstrained" and not sides:
+                    continue
+                base = cost(cur[k][j])
+                floor = base - 1e-9 * (1 + base)
+                if mode != "unconstrained" and sum(others.values()) >= floor:
+                    continue  # the other joints set both stretches: no pair of this joint can shorten them
+                # Branch and bound, the same choice as judging every candidate exactly: the
+                # candidates in the order of a lower bound of their cost (Ruckig's minimum
+                # durations, no fixed-duration solve), judged exactly until the bound of the
+                # next cannot beat the best found.
+                ranked = []
                 for c in opts[k][j]:
-                    if c is cur[k][j]:
+                    if c is cur[k][j] or cost_below(c) >= floor:
                         continue
-                    v, sp, sn = cost(c)
-                    if np.isfinite(v) and v < base - 1e-9 * (1 + base) and (best is None or v < best[0]):
-                        best = (v, c, sp, sn)
+                    lo = cost(c, exact=False)
+                    if lo < floor:
+                        ranked.append((lo, c.src, c))
+                ranked.sort(key=lambda x: (x[0], x[1]))
+                best = None
+                for lo, _, c in ranked:
+                    if best is not None and lo >= best[0]:
+                        break
+                    v = cost(c)
+                    if np.isfinite(v) and v < floor and (best is None or v < best[0]):
+                        best = (v, c)
                 if best is not None:
-                    _, c, sp, sn = best
+                    c = best[1]
                     cur[k][j] = c
-                    if sp is not None:
-                        st[k - 1, j] = sp
-                    if sn is not None:
-                        st[k, j] = sn
+                    for kk in sides:
+                        st[kk, j] = stretch(kk, j, *ends(c, kk))
+                    tick += 1
+                    changed[k + 1] = tick
                     gained = True
         if not gained:
             break
