@@ -12,11 +12,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import InvalidProblem
+from .tolerances import POS_RTOL
 
 MODES = ("constrained", "unconstrained")
 TINY_MOVE = 1e-290  # a move between via-points below this (near the subnormal range) is refused
 CONTINUITIES = ("C1", "C2")
+DYNAMICS_METHODS = ("joint", "report")  # planner.dynamics.scaling.METHODS
 TINY_STATE = 1e-100  # a boundary velocity or acceleration below this fraction of its limit is refused
+RAMP_RESOLUTION = 1e-12  # of the plan's time: a state reached in less is below what break times resolve
 
 
 def _vector(value, name: str, N: int, positive: bool = False, allow_inf: bool = False) -> np.ndarray:
@@ -64,6 +67,7 @@ class Problem:
     joint_names: list[str] | None = None
     robot: str | None = None  # a registered robot; needed for the dynamics
     dynamics: bool = False  # torque check and dynamic scaling (section III.7)
+    dynamics_method: str = "joint"  # III.7: "joint" (planner.dynamics.scaling) or "report" (as printed)
     payload: bool = False  # the report's "6 (loaded)" link data
     torque_rate: float = 1000.0  # Hz at which the torque is computed and checked
     refine: bool = False  # improve OCQS's plan towards the optimum (planner.refine)
@@ -120,6 +124,8 @@ class Problem:
             raise InvalidProblem(f"must be one of {', '.join(MODES)}", field="mode")
         if self.continuity not in CONTINUITIES:
             raise InvalidProblem(f"must be one of {', '.join(CONTINUITIES)}", field="continuity")
+        if self.dynamics_method not in DYNAMICS_METHODS:
+            raise InvalidProblem(f"must be one of {', '.join(DYNAMICS_METHODS)}", field="dynamics_method")
         s = self.search
         if not (np.all(np.isfinite(s.theta_div)) and np.all(np.asarray(s.theta_div) > 0)):
             raise InvalidProblem("must be positive", field="search.theta_div")
@@ -138,6 +144,30 @@ class Problem:
         elif len(self.joint_names) != N:
             raise InvalidProblem(f"must name {N} joints", field="joint_names")
 
+    def _resolvable(self, x: np.ndarray, kind: str, field: str) -> None:
+        """Refuse a boundary state no plan can honour: reaching it takes a ramp (v / A, or
+        a / J) shorter than RAMP_RESOLUTION of the plan's time scale, which break times
+        cannot represent, while the distance it carries (v^2 / 2A, |a|^3 / J^2) is not
+        negligible against the joint's range (found by hypothesis: a joint holding still,
+        ending at v = 1.5e-36 with A = 3, dipped 9.5e-74 back and could not come again)."""
+        lim = self.limits
+        via = np.asarray(self.via_points, float)
+        R = np.ptp(via, axis=0)
+        T = float(np.max(np.abs(np.diff(via, axis=0)).sum(axis=0) / lim.velocity))  # at least this long
+        if not T > 0.0:
+            return
+        if kind == "velocity":
+            ramp, carried = np.abs(x) / lim.acceleration, x * x / (2.0 * lim.acceleration)
+        else:
+            ramp, carried = np.abs(x) / lim.jerk, np.abs(x) ** 3 / lim.jerk ** 2
+        bad = np.flatnonzero((x != 0) & (ramp < RAMP_RESOLUTION * T) & (carried > 0.1 * POS_RTOL * R))
+        if len(bad):
+            j = int(bad[0])
+            raise InvalidProblem(f"joint {j}: {x[j]:.3g} is too small for a plan to honour: reaching it takes "
+                                 f"{ramp[j]:.3g} s, below {RAMP_RESOLUTION:g} of the plan's {T:.3g} s (its time "
+                                 f"resolution), and it carries the joint {carried[j]:.3g} against a range of "
+                                 f"{R[j]:.3g}; make it 0", field=field)
+
     def _boundary_states(self, N: int) -> None:
         """The start and end states: finite, within V and A, in C2 able to keep |v| <= V under
         J (an acceleration pushing the velocity outward is brought to zero at the jerk limit
@@ -155,6 +185,7 @@ class Problem:
                     raise InvalidProblem(f"joint {j}: {x[j]:.3g} is below {TINY_STATE:g} of the joint's {kind} limit: "
                                          f"no plan can resolve it (the distance it carries underflows); make it 0",
                                          field=f"{end}_state.{kind}")
+                self._resolvable(x, kind, f"{end}_state.{kind}")
                 over = np.flatnonzero(np.abs(x) > L * (1.0 + 1e-9))
                 if len(over):
                     j = int(over[0])

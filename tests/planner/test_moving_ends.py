@@ -257,3 +257,22 @@ def test_a_timing_with_a_moving_end_is_a_422_naming_timing():
 @given(**STATES)
 def test_many_random_boundary_states(data, continuity, mode):
     _random_states_case(data, continuity, mode)
+
+
+def test_a_state_below_the_plans_time_resolution_is_a_422_naming_it():
+    # found by hypothesis: joint 3 holds still and ends at v = 1.5e-36 (A = 3): the ramp to
+    # it lasts 5e-37 s, which no break time near t = 2 s resolves; the plan dipped 9.5e-74
+    # back and ended there, a miss of the whole distance the state carries
+    body = {"robot": None, "via_points": [[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]], "sample_rate": 0,
+            "limits": {"velocity": [1.0, 2.0, 0.5], "acceleration": [2.0, 1.0, 3.0], "jerk": [10.0, 5.0, 20.0],
+                       "position": {"lower": [-3.0] * 3, "upper": [3.0] * 3}},
+            "end_state": {"velocity": [0.0, 0.0, 1.5137799775496582e-36]}}
+    with pytest.raises((ValidationError, InvalidProblem)) as exc:
+        plan_request(PlanRequest.model_validate(body))
+    assert "end_state.velocity" in str(exc.value) and "too small" in str(exc.value)
+    # the same state on a joint that moves is negligible against its range: planned and verified
+    body["via_points"] = [[0.0, 0.0, 0.0], [0.0, 1.0, 1.0]]
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
