@@ -1,6 +1,7 @@
 """Load test of the HTTP service: N concurrent clients over loopback, bounded in count and time.
 
-    .venv/bin/python bench/load.py                      # starts a server, 200 clients, 200 PUMA requests
+    .venv/bin/python bench/load.py                      # 200 clients, 200 PUMA requests, threads then processes
+    .venv/bin/python bench/load.py --pools processes    # one server, its planning in worker processes
     .venv/bin/python bench/load.py --clients 50 --requests 500 --duration 120
     .venv/bin/python bench/load.py --url http://127.0.0.1:8000   # against a running server
 
@@ -13,6 +14,11 @@ or a transport error. Meanwhile ``/health`` is polled to show that it keeps answ
 Prints requests sent, answered, failed and lost, the status codes, p50/p99 latency of the
 answered requests, plans per second, and the /health latency under load. Only loopback
 addresses are accepted.
+
+Without ``--url`` it starts a server for each of ``--pools`` in turn (``OCQS_PLANNING_POOL``:
+``threads``, ``processes``; the other ``OCQS_*`` settings from the environment) and ends with
+the plans per second of each and their ratio to the first. The clients ask for gzip as
+httpx does (``Accept-Encoding: gzip, deflate``) unless ``--no-gzip``.
 """
 
 from __future__ import annotations
@@ -54,11 +60,36 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def tree_cpu_seconds(pid: int) -> float | None:
+    """CPU seconds (user + system) of process ``pid`` and all its descendants, the reaped ones
+    included (their time is in their parent's), from /proc; None where there is no /proc."""
+    try:
+        tick = os.sysconf("SC_CLK_TCK")
+        stats = {}
+        for entry in os.listdir("/proc"):
+            if entry.isdigit():
+                try:
+                    with open(f"/proc/{entry}/stat") as fh:
+                        fields = fh.read().rsplit(")", 1)[1].split()
+                except OSError:
+                    continue  # ended meanwhile
+                stats[int(entry)] = (int(fields[1]), sum(int(x) for x in fields[11:15]))  # ppid, u+s+cu+cs
+    except (OSError, ValueError, AttributeError):
+        return None
+    tree, todo = set(), [pid]
+    while todo:
+        p = todo.pop()
+        tree.add(p)
+        todo.extend(c for c, (ppid, _) in stats.items() if ppid == p and c not in tree)
+    return sum(stats[p][1] for p in tree if p in stats) / tick
+
+
 @contextmanager
-def local_server(startup_timeout: float = 60.0):
-    """``python -m server serve`` on a free loopback port, stopped on exit."""
+def local_server(startup_timeout: float = 120.0, **settings: str):
+    """``python -m server serve`` on a free loopback port (``settings`` as ``OCQS_*``), stopped on exit."""
     port = free_port()
     env = dict(os.environ)
+    env.update({f"OCQS_{k.upper()}": v for k, v in settings.items()})
     proc = subprocess.Popen([sys.executable, "-m", "server", "serve", "--port", str(port)], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     url = f"http://127.0.0.1:{port}"
@@ -75,7 +106,7 @@ def local_server(startup_timeout: float = 60.0):
             if time.monotonic() > deadline:
                 raise SystemExit(f"the server did not answer /health within {startup_timeout:g} s")
             time.sleep(0.1)
-        yield url
+        yield url, proc.pid
     finally:
         proc.terminate()
         try:
@@ -95,11 +126,15 @@ def verified(resp: httpx.Response, stats: dict) -> bool:
     return b'"checks":{"ok":true,' in resp.content
 
 
-async def run_load(url: str, body: bytes, clients: int, total: int, duration: float, timeout: float) -> dict:
+async def run_load(url: str, body: bytes, clients: int, total: int, duration: float, timeout: float,
+                   gzip: bool = True) -> dict:
     limits = httpx.Limits(max_connections=clients + 1, max_keepalive_connections=clients + 1)
     stats = {"sent": 0, "answered": 0, "failed": 0, "codes": Counter(), "latency": [], "errors": Counter(),
-             "health_latency": [], "peak_waiting": 0, "peak_stored": 0, "last_stored": 0, "parsed_one": False}
+             "health_latency": [], "peak_waiting": 0, "peak_stored": 0, "last_stored": 0, "parsed_one": False,
+             "encodings": Counter()}
     headers = {"content-type": "application/json"}
+    if not gzip:
+        headers["accept-encoding"] = "identity"
     t_start = time.perf_counter()
     deadline = t_start + duration
     last_answer = t_start
@@ -118,6 +153,7 @@ async def run_load(url: str, body: bytes, clients: int, total: int, duration: fl
                     stats["errors"][type(exc).__name__] += 1
                     continue
                 stats["codes"][resp.status_code] += 1
+                stats["encodings"][resp.headers.get("content-encoding", "identity")] += 1
                 if resp.status_code == 200 and verified(resp, stats):
                     stats["answered"] += 1
                     stats["latency"].append(time.perf_counter() - t0)
@@ -164,7 +200,7 @@ def report(stats: dict, clients: int) -> str:
         f"answered         {stats['answered']} (200 with report.checks.ok)",
         f"failed           {stats['failed']}",
         f"lost             {lost}",
-        f"status codes     {dict(sorted(stats['codes'].items()))}",
+        f"status codes     {dict(sorted(stats['codes'].items()))}; encodings {dict(stats['encodings'])}",
         f"latency          p50 {pct(lat, 50)}, p99 {pct(lat, 99)}, max {pct(lat, 100)}",
         f"plans per second {stats['answered'] / stats['wall']:.2f} over {stats['wall']:.2f} s"
         if stats["wall"] > 0 else "plans per second -",
@@ -187,25 +223,50 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--timeout", type=float, default=300.0, help="per-request timeout, s (default 300)")
     p.add_argument("--request", type=Path, default=ROOT / "examples" / "puma600_report.json",
                    help="request JSON file (default: the report's PUMA 600 case)")
+    p.add_argument("--pools", default="threads,processes",
+                   help="without --url: the OCQS_PLANNING_POOL of each server started in turn "
+                        "(default threads,processes)")
+    p.add_argument("--no-gzip", dest="gzip", action="store_false", help="ask for uncompressed responses")
     args = p.parse_args(argv)
     if args.clients < 1 or args.duration <= 0:
         p.error("--clients must be >= 1 and --duration > 0")
+    pools = [k.strip() for k in args.pools.split(",") if k.strip()]
+    if not pools or set(pools) - {"threads", "processes"}:
+        p.error("--pools: a comma-separated list of threads, processes")
     total = args.requests if args.requests is not None else args.clients
     body = json.dumps(json.loads(args.request.read_text())).encode()
 
-    def go(url: str) -> int:
-        print(f"{url}: {args.clients} clients, {total} requests of {args.request.name}, at most {args.duration:g} s")
-        stats = asyncio.run(run_load(url, body, args.clients, total, args.duration, args.timeout))
+    def go(url: str, pid: int | None = None) -> tuple[int, float]:
+        print(f"{url}: {args.clients} clients, {total} requests of {args.request.name}, at most {args.duration:g} s"
+              f"{'' if args.gzip else ', no gzip'}")
+        cpu0 = tree_cpu_seconds(pid) if pid else None
+        stats = asyncio.run(run_load(url, body, args.clients, total, args.duration, args.timeout, args.gzip))
         print(report(stats, args.clients))
+        cpu1 = tree_cpu_seconds(pid) if pid else None
+        if cpu0 is not None and cpu1 is not None and stats["answered"] and stats["wall"] > 0:
+            # On a machine shared with other work: how much of it the server got, and per plan.
+            print(f"server CPU       {cpu1 - cpu0:.1f} s (its processes), {(cpu1 - cpu0) / stats['wall']:.2f} cores "
+                  f"on average, {1000 * (cpu1 - cpu0) / stats['answered']:.0f} ms per plan")
         lost = stats["sent"] - stats["answered"] - stats["failed"]
-        return 0 if stats["failed"] == 0 and lost == 0 else 1
+        rate = stats["answered"] / stats["wall"] if stats["wall"] > 0 else 0.0
+        return (0 if stats["failed"] == 0 and lost == 0 else 1), rate
 
     if args.url:
         if not is_loopback(args.url):
             p.error(f"{args.url}: only loopback addresses (127.0.0.1, ::1, localhost)")
-        return go(args.url.rstrip("/"))
-    with local_server() as url:
-        return go(url)
+        return go(args.url.rstrip("/"))[0]
+    status, rates = 0, {}
+    for pool in pools:
+        print(f"\n== OCQS_PLANNING_POOL={pool}")
+        with local_server(planning_pool=pool) as (url, pid):
+            code, rates[pool] = go(url, pid)
+        status = max(status, code)
+    if len(rates) > 1:
+        first = pools[0]
+        print("\nplans per second: " + ", ".join(
+            f"{k} {v:.2f}" + ("" if k == first else f" ({v / rates[first]:.2f} x {first})" if rates[first] else "")
+            for k, v in rates.items()) + f" on {os.cpu_count()} cores")
+    return status
 
 
 if __name__ == "__main__":
