@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from dataclasses import dataclass, field, replace
@@ -348,12 +349,15 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
         dyn = problem_dynamics(problem)
         check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
 
-        def rebuild(p, conn_scale):
-            p, tm, cs = compensate(cont.connections, fitter, p, problem.mode, conn_scale)
+        def rebuild(p, conn_limits):  # the connections' limits (n-1, N) each, as III.7 lowered them
+            f = copy.copy(fitter)
+            f.vlim, f.alim, f.jlim = conn_limits
+            p, tm, cs = compensate(cont.connections, f, p, problem.mode)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
-        (pairs, timing, conns, traj), dyn_report = torque_scaling(dyn, lim.torque, problem.torque_rate, pairs,
-                                                                  rebuild, problem.joint_names)
+        (pairs, timing, conns, traj), dyn_report = torque_scaling(
+            dyn, lim.torque, problem.torque_rate, pairs, rebuild, problem.joint_names,
+            (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method)
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant

@@ -1,10 +1,20 @@
 """Section III.7: dynamic scaling, local to the pairs and connections that break a torque
-limit.
+limit; two methods (``Problem.dynamics_method``).
 
-The torque along the plan is computed with Pinocchio (RNEA, eq. 52) at a fixed rate. Where
-a joint's torque exceeds its limit, the element of that joint's trajectory holding the
-sample (a pair, or a connection) is slowed *for all joints at once* by the least factor K*
-of eqs. (54)-(57) with the sign-correct bound (planner.dynamics.required_scale):
+``"joint"`` (the default, docs/ALGORITHM.md "Dynamics (III.7)"): where a joint's torque is
+mostly its own inertia, M_jj(q) qdd_j of tau = M(q) qdd + h(q, qd) (Pinocchio's ``crba``),
+only that joint's element is slowed: its connection's acceleration (and jerk) limit is
+lowered, its velocity limit kept, or its pair time-scaled, by the factor that brings the own
+term within what the rest of the torque leaves; a connection with slack in its stretch then
+costs no time at all. Elsewhere the element is slowed for all joints as the report does.
+The plans of this rule, of the report's rule and of one global time scaling are all built
+and the fastest whose torque holds at every sample is kept, so the method is never slower
+than the report's.
+
+``"report"``: the torque along the plan is computed with Pinocchio (RNEA, eq. 52) at a
+fixed rate. Where a joint's torque exceeds its limit, the element of that joint's trajectory
+holding the sample (a pair, or a connection) is slowed *for all joints at once* by the least
+factor K* of eqs. (54)-(57) with the sign-correct bound (planner.dynamics.required_scale):
 
 - a pair (III.7.1): its two kept cubics are time-scaled by K* (eqs. 18-27), positions
   unchanged, velocity / K*, acceleration / K*^2, jerk / K*^3;
@@ -30,17 +40,23 @@ from pydantic.dataclasses import dataclass
 from .. import poly
 from ..ocqs.pairs import PairSet
 
+METHODS = ("joint", "report")
+# Method "joint": a sample's excess is its joint's own where lowering that joint alone needs a
+# factor g at most this many times the all-joint K*; each threshold is one candidate plan.
+OWN_THRESHOLDS = (1.0, 1.5)
 MAX_ITERATIONS = 30
 MARGIN = 1e-3  # relative: the factor is raised by this so that torque between samples holds too
 
 
 @dataclass
 class ScaledSegment:
-    """A pair or a connection slowed by the dynamic scaling, and its factor K* (eq. 57)."""
+    """A pair or a connection slowed by the dynamic scaling, and its factor K* (eq. 57);
+    ``joint`` when only that joint's element was slowed (method "joint"), else all joints'."""
 
     factor: float
     pair: int | None = None
     connection: int | None = None
+    joint: int | None = None
 
 
 @dataclass
@@ -56,11 +72,18 @@ class DynamicsReport:
     final_time: float = Field(0.0, description="total time after the local scaling (s)")
     fallback_global: bool = Field(False, description="the local scaling gave up and the whole plan was slowed")
     max_ratio: list[float] = Field(default_factory=list, description="per joint, max |torque| / limit")
+    method: str = Field("report", description="the method asked for: 'joint' (the default) or 'report' (III.7 "
+                                              "as printed)")
+    kept: str = Field("report", description="whose plan was kept: 'joint', 'report' or 'global' (method 'joint' "
+                                            "builds all three and keeps the fastest whose torque holds)")
+    candidates: dict[str, float] = Field(default_factory=dict, description="total time of every plan built (s)")
 
 
 def scale_pairs(pairs: PairSet, factors: np.ndarray) -> PairSet:
-    """Time-scale pair k of every joint by factors[k] (eqs. 18-27)."""
-    K = np.asarray(factors, float)[:, None] * np.ones_like(pairs.dA)
+    """Time-scale pair k of every joint by factors[k], or of joint j by factors[k, j] when
+    the factors are (n, N) (eqs. 18-27)."""
+    f = np.asarray(factors, float)
+    K = (f[:, None] if f.ndim == 1 else f) * np.ones_like(pairs.dA)
     return PairSet(poly.time_scale(pairs.cA, K), pairs.dA * K, poly.time_scale(pairs.cB, K), pairs.dB * K,
                    pairs.p_start, pairs.v_start / K, pairs.p_end, pairs.v_end / K, pairs.pmin, pairs.pmax,
                    pairs.vanished, pairs.stop)
@@ -76,25 +99,108 @@ def element_edges(pairs: PairSet, timing) -> np.ndarray:
     return np.concatenate([np.zeros((1, N)), np.cumsum(d, axis=0)]).T
 
 
-def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuild, joint_names):
-    """Scale pairs and connections until the torque holds at every sample.
+def _elements(edges: np.ndarray, jj: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Index of joint jj[i]'s element holding time t[i] (even: pair e // 2, odd: connection
+    e // 2)."""
+    e = np.empty(len(jj), np.int64)
+    for j in np.unique(jj):
+        m = jj == j
+        e[m] = np.searchsorted(edges[j], t[m], side="right") - 1
+    return np.clip(e, 0, edges.shape[1] - 2)
 
-    ``rebuild(pairs, conn_scale)`` returns (pairs, timing, conns, trajectory) for scaled
-    pairs and per-connection scale factors. Returns the final (pairs, timing, conns,
-    trajectory) and a :class:`DynamicsReport`.
-    """
+
+class _Limits:
+    """The connections' limits (n-1, N) as factors of the joints' (N,): velocity / fv,
+    acceleration / fa^2, jerk / fa^3."""
+
+    def __init__(self, limits, n: int):
+        self.V, self.A, self.J = (np.asarray(x, float) for x in limits)
+        N = self.V.shape[0]
+        self.fv, self.fa = np.ones((n - 1, N)), np.ones((n - 1, N))
+
+    def __call__(self):
+        if not ((self.fv != 1.0).any() or (self.fa != 1.0).any()):
+            b = np.ones_like(self.fv)
+            return self.V * b, self.A * b, self.J * b
+        return self.V / self.fv, self.A / self.fa ** 2, self.J / self.fa ** 3
+
+    def scaled(self, conn_scale):
+        """The report's rule: one factor per connection for all joints."""
+        f = np.asarray(conn_scale, float)[:, None]
+        return self.V[None, :] / f, self.A[None, :] / f ** 2, self.J[None, :] / f ** 3
+
+
+def _torque(dyn, traj, tau_lim, rate, joint_names):
     from .torque import required_scale
 
+    t, tau = dyn.profile(traj, rate)
+    c = dyn.fixed(traj.evaluate(t, 0), traj.evaluate(t, 1)) if np.any(dyn.model.friction) else \
+        dyn.gravity(traj.evaluate(t, 0))
+    return t, tau, c, required_scale(tau, c, tau_lim, joint_names)
+
+
+def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuild, joint_names, limits=None,
+                   method: str = "report"):
+    """Scale pairs and connections until the torque holds at every sample.
+
+    ``rebuild(pairs, (V, A, J))`` returns (pairs, timing, conns, trajectory) for scaled
+    pairs and the connections' limits, each (n-1, N); ``limits`` = (V, A, J) are the joints'
+    own, (N,). ``method``: "report" (section III.7 as printed) or "joint" (see the module's
+    docstring). Returns the final (pairs, timing, conns, trajectory) and a
+    :class:`DynamicsReport`.
+    """
+    lim = _Limits(limits, pairs.dA.shape[0])
+    out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+    rep.method = method
+    if method == "report" or rep.iterations == 0:
+        rep.candidates = {"report": rep.final_time}
+        return out, rep
+    rep.candidates = {"report": rep.final_time}
+    best, kept = out, "report"
+    if not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
+        f = rep.global_scale * (1 + MARGIN)
+        g = rebuild(scale_pairs(pairs, np.full(pairs.dA.shape[0], f)), lim.scaled(np.full(pairs.dA.shape[0] - 1, f)))
+        rep.candidates["global"] = g[3].total_time
+        if g[3].total_time < best[3].total_time and _holds(dyn, g[3], tau_lim, rate, joint_names):
+            best, kept = g, "global"
+    for threshold in OWN_THRESHOLDS:
+        own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, pairs.dA.shape[0]),
+                             threshold)
+        if own is None:
+            continue
+        o, iterations, segs = own
+        name = "joint" if threshold == OWN_THRESHOLDS[0] else f"joint {threshold:g}"
+        rep.candidates[name] = o[3].total_time
+        if o[3].total_time < best[3].total_time:  # its torque holds at every sample (its loop's exit)
+            best, kept = o, "joint"
+            rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
+            rep.fallback_global = False
+    if kept == "global":
+        rep.fallback_global = True
+        f = rep.global_scale * (1 + MARGIN)
+        rep.scaled_pairs = [ScaledSegment(float(f), pair=k) for k in range(pairs.dA.shape[0])]
+        rep.scaled_connections = [ScaledSegment(float(f), connection=k) for k in range(pairs.dA.shape[0] - 1)]
+    rep.kept = kept
+    rep.final_time = best[3].total_time
+    _, tau, _, _ = _torque(dyn, best[3], tau_lim, rate, joint_names)
+    rep.max_ratio = (np.abs(tau).max(axis=0) / tau_lim).tolist() if len(tau) else [0.0] * len(tau_lim)
+    return best, rep
+
+
+def _holds(dyn, traj, tau_lim, rate, joint_names) -> bool:
+    return _torque(dyn, traj, tau_lim, rate, joint_names)[3].overall <= 1.0
+
+
+def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits):
+    """Section III.7 as printed (the module's docstring, "report")."""
     n, N = pairs.dA.shape
     pair_scale = np.ones(n)
     conn_scale = np.ones(n - 1)
     rep = DynamicsReport()
-    out = rebuild(pairs, conn_scale)
+    out = rebuild(pairs, lim.scaled(conn_scale))
     for it in range(MAX_ITERATIONS + 1):
         ps, timing, conns, traj = out
-        t, tau = dyn.profile(traj, rate)
-        c = dyn.gravity(traj.evaluate(t, 0))
-        rs = required_scale(tau, c, tau_lim, joint_names)
+        t, tau, c, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
         if it == 0:
             rep.unscaled_time = traj.total_time
             rep.global_scale = rs.overall
@@ -108,15 +214,13 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
             pair_scale *= f
             conn_scale *= f
             rep.fallback_global = True
-            out = rebuild(scale_pairs(pairs, pair_scale), conn_scale)
+            out = rebuild(scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
             continue
-        edges = element_edges(ps, timing)
-        need: dict[int, float] = {}
-        for s, j in zip(*np.nonzero(rs.factors > 1.0)):
-            e = int(np.clip(np.searchsorted(edges[j], t[s], side="right") - 1, 0, 2 * n - 2))
-            need[e] = max(need.get(e, 1.0), float(rs.factors[s, j]))
-        for e, f in need.items():
-            f *= 1 + MARGIN
+        ss, jj = np.nonzero(rs.factors > 1.0)
+        need = np.ones(2 * n - 1)
+        np.maximum.at(need, _elements(element_edges(ps, timing), jj, t[ss]), rs.factors[ss, jj])
+        for e in np.flatnonzero(need > 1.0):
+            f = float(need[e]) * (1 + MARGIN)
             k = e // 2
             if e % 2 == 0:
                 pair_scale[k] *= f
@@ -124,10 +228,93 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
                 conn_scale[k] *= f
                 pair_scale[k] *= f
                 pair_scale[k + 1] *= f
-        out = rebuild(scale_pairs(pairs, pair_scale), conn_scale)
+        out = rebuild(scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
         rep.iterations = it + 1
     ps, timing, conns, traj = out
     rep.final_time = traj.total_time
     rep.scaled_pairs = [ScaledSegment(float(f), pair=int(k)) for k, f in enumerate(pair_scale) if f > 1.0]
     rep.scaled_connections = [ScaledSegment(float(f), connection=int(k)) for k, f in enumerate(conn_scale) if f > 1.0]
     return out, rep
+
+
+def _segments(scale: np.ndarray, what: str) -> list[ScaledSegment]:
+    """The scaled elements of (n, N) or (n-1, N) factors: one entry for all joints where
+    they share it, else one per joint."""
+    out = []
+    for k, row in enumerate(scale):
+        if not (row > 1.0).any():
+            continue
+        if (row == row[0]).all():
+            out.append(ScaledSegment(float(row[0]), **{what: k}))
+        else:
+            out += [ScaledSegment(float(f), joint=int(j), **{what: k}) for j, f in enumerate(row) if f > 1.0]
+    return out
+
+
+def own_factor(M_jj: np.ndarray, qdd_j: np.ndarray, tau_j: np.ndarray, L_j: np.ndarray) -> np.ndarray:
+    """The least g >= 1 with |rest + own / g^2| <= L (inf where none exists), for the own
+    term own = M_jj qdd_j of tau_j and the rest of it, rest = tau_j - own, held fixed.
+
+    With s = sign(tau_j), s own > 0 and s rest < L: g^2 = s own / (L - s rest). Lowering
+    joint j's acceleration by g^2 where it sits at its limit (a connection's ramp) divides
+    the own term by g^2 and leaves the rest as it is but for the velocity terms of joint j
+    (smaller too, as its velocity falls); the next round's torque shows what is left.
+    """
+    s = np.sign(tau_j)
+    own = s * M_jj * qdd_j
+    room = L_j - (s * tau_j - own)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where((own > 0) & (room > 0), np.sqrt(own / room), np.inf)
+    return np.maximum(g, 1.0)
+
+
+def _joint_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits, threshold: float):
+    """The method "joint" (the module's docstring) with one of OWN_THRESHOLDS; None if it
+    does not hold the torque within MAX_ITERATIONS rounds (the other plans remain)."""
+    import pinocchio as pin
+
+    n, N = pairs.dA.shape
+    pair_scale = np.ones((n, N))
+    out = rebuild(pairs, lim())
+    L = np.asarray(tau_lim, float)
+    for it in range(MAX_ITERATIONS + 1):
+        ps, timing, conns, traj = out
+        t, tau, c, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
+        if rs.overall <= 1.0:
+            return out, it, (_segments(pair_scale, "pair"), _segments(lim.fa, "connection"))
+        if it == MAX_ITERATIONS:
+            return None
+        ss, jj = np.nonzero(rs.factors > 1.0)
+        q, qdd = traj.evaluate(t[ss], 0), traj.evaluate(t[ss], 2)
+        Mjj = np.array([pin.crba(dyn.model, dyn.data, q[i])[j, j] for i, j in enumerate(jj)])
+        idx = np.arange(len(ss))
+        g = own_factor(Mjj, qdd[idx, jj], tau[ss, jj], L[jj] / (1 + MARGIN))
+        e = _elements(element_edges(ps, timing), jj, t[ss])
+        k = e // 2
+        K = rs.factors[ss, jj]
+        mine = g <= K * threshold  # its own inertia: only this joint's element, acceleration only
+        need_p, need_c, need_v = np.ones((n, N)), np.ones((n - 1, N)), np.ones((n - 1, N))
+        pair, conn = mine & (e % 2 == 0), mine & (e % 2 == 1)
+        np.maximum.at(need_p, (k[pair], jj[pair]), g[pair] * (1 + MARGIN))
+        np.maximum.at(need_c, (k[conn], jj[conn]), g[conn] * (1 + MARGIN))
+        # elsewhere the report's rule for the element holding the sample, for the joints whose
+        # acceleration adds to the excess (M_jm qdd_m of its sign) and joint j itself
+        edges = element_edges(ps, timing)
+        for i in np.flatnonzero(~mine):
+            s_, j = ss[i], jj[i]
+            M = pin.crba(dyn.model, dyn.data, q[i])
+            M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
+            who = np.flatnonzero((np.sign(tau[s_, j]) * M[j] * qdd[i] > 0) | (np.arange(N) == j))
+            f = K[i] * (1 + MARGIN)
+            for m, em in zip(who, _elements(edges, who, np.full(len(who), t[s_]))):
+                km = em // 2
+                need_p[km, m] = max(need_p[km, m], f)
+                if em % 2 == 1:  # a connection: its limits and the pairs on both sides (III.7.2)
+                    need_c[km, m] = max(need_c[km, m], f)
+                    need_v[km, m] = max(need_v[km, m], f)
+                    need_p[km + 1, m] = max(need_p[km + 1, m], f)
+        pair_scale *= need_p
+        lim.fa *= need_c
+        lim.fv *= need_v
+        out = rebuild(scale_pairs(pairs, pair_scale), lim())
+    return None

@@ -60,7 +60,8 @@ def _name(joint_names: Sequence[str] | None, j: int) -> str:
 
 def joint_torques(model: pin.Model, data: pin.Data, q, qd, qdd, *, pool: pin.ModelPool | None = None,
                   threads: int = 1) -> np.ndarray:
-    """tau(t) = D(q) qdd + h(q, qd) + c(q) (eq. 52) at K samples, shape (K, N), N m.
+    """tau(t) = D(q) qdd + h(q, qd) + c(q) (eq. 52) at K samples, shape (K, N), N m, plus
+    the joints' friction where the model has any (:func:`friction_torques`).
 
     q, qd, qdd: (K, N) arrays (or one (N,) sample) of positions (rad), velocities (rad/s)
     and accelerations (rad/s^2). Computed by ``pinocchio.rnea``: for K >= 16 in one call of
@@ -78,12 +79,31 @@ def joint_torques(model: pin.Model, data: pin.Data, q, qd, qdd, *, pool: pin.Mod
         out = np.empty((K, N))
         for k in range(K):
             out[k] = pin.rnea(model, data, q[k], qd[k], qdd[k])
-        return out
-    if pool is None:
-        pool = pin.ModelPool(model, threads)
-    out = np.empty((K, N))  # out.T is the column-major (N, K) matrix Pinocchio writes into
-    pin.rneaInParallel(threads, pool, q.T, qd.T, qdd.T, out.T)
+    else:
+        if pool is None:
+            pool = pin.ModelPool(model, threads)
+        out = np.empty((K, N))  # out.T is the column-major (N, K) matrix Pinocchio writes into
+        pin.rneaInParallel(threads, pool, q.T, qd.T, qdd.T, out.T)
+    if np.any(model.damping) or np.any(model.friction):
+        out += friction_torques(model, qd)
     return out
+
+
+def friction_torques(model: pin.Model, qd) -> np.ndarray:
+    """The joints' friction, damping * qd + friction * sign(qd), shape (K, N), N m: the
+    URDF's ``<dynamics damping friction>`` as Pinocchio reads them into ``model.damping``
+    and ``model.friction`` (viscous N m s/rad, Coulomb N m; N s/m and N for a prismatic
+    joint), which ``pinocchio.rnea`` itself ignores. At rest (qd = 0) the Coulomb term is
+    taken as 0: a joint at rest needs no torque against its friction."""
+    qd = _samples(qd, model.nv, "qd")
+    return np.asarray(model.damping, float) * qd + np.asarray(model.friction, float) * np.sign(qd)
+
+
+def coulomb_torques(model: pin.Model, qd) -> np.ndarray:
+    """friction * sign(qd), (K, N): the part of the friction a time scaling leaves unchanged
+    (the sign of qd / K is that of qd), like gravity in eq. (54)."""
+    qd = _samples(qd, model.nv, "qd")
+    return np.asarray(model.friction, float) * np.sign(qd)
 
 
 def gravity_torques(model: pin.Model, data: pin.Data, q, *, pool: pin.ModelPool | None = None,
@@ -229,6 +249,14 @@ class Dynamics:
     def gravity(self, q) -> np.ndarray:
         """:func:`gravity_torques` with this model, data and pool."""
         return gravity_torques(self.model, self.data, q, pool=self.pool, threads=self.threads)
+
+    def fixed(self, q, qd) -> np.ndarray:
+        """The torque a time scaling of the same path leaves unchanged: gravity c(q) and the
+        Coulomb friction (eq. 54's c, with friction)."""
+        c = self.gravity(q)
+        if np.any(self.model.friction):
+            c = c + coulomb_torques(self.model, qd)
+        return c
 
     def profile(self, traj, rate: float) -> tuple[np.ndarray, np.ndarray]:
         """:func:`torque_profile` with this model, data and pool."""

@@ -82,11 +82,12 @@ WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.mu_o
 
 @lru_cache(maxsize=8)
 def _torque_model(robot: str, payload):
-    """The robot's RNEA as a casadi Function (planner.dynamics.symbolic), once per model."""
+    """The robot's RNEA as a casadi Function (planner.dynamics.symbolic), once per model, with
+    its URDF's friction smoothed (damping * v + friction * tanh(v / 1e-3); nothing without)."""
     from ..dynamics.symbolic import rnea_function  # casadi: the optional extra
     from ..robots import load_model
 
-    return rnea_function(load_model(robot, payload))
+    return rnea_function(load_model(robot, payload), friction="smooth")
 
 
 def _torque_points(ca, P, V, A, U, h, c2: bool):

@@ -9,8 +9,9 @@ A URDF may come from a request (``robot: {"urdf": ...}``), so it is parsed as ho
   resolves ``package://`` names inside installed packages only (:func:`mesh_roots`).
 
 What is read: the kinematic tree (``<joint>`` with type, parent, child, ``<limit>``,
-``<mimic>``) and which links carry an ``<inertial>`` with a positive mass. The planned
-joints are the non-fixed, non-mimic joints in the order Pinocchio numbers them (depth
+``<mimic>``, ``<dynamics damping friction>``: viscous and Coulomb friction, finite and
+>= 0, in the torques of planner.dynamics) and which links carry an ``<inertial>`` with a
+positive mass. The planned joints are the non-fixed, non-mimic joints in the order Pinocchio numbers them (depth
 first from the root), or those a request names (in that order). Pinocchio gets the same
 tree re-serialised by the standard library from the parsed elements (so it never sees a
 DTD), with ``continuous`` joints written as ``revolute`` without bounds: their dynamics
@@ -58,6 +59,8 @@ class UrdfJoint:
     velocity: float  # rad/s or m/s; nan when the URDF gives none
     effort: float  # N m or N; nan when the URDF gives none
     mimic: bool
+    damping: float = 0.0  # <dynamics damping>: viscous friction, N m s/rad (N s/m)
+    friction: float = 0.0  # <dynamics friction>: Coulomb friction, N m (N)
 
 
 @dataclass(frozen=True)
@@ -154,9 +157,17 @@ def _joints(root) -> list[UrdfJoint]:
             raise _bad(f"{where}: a {kind} joint needs a <limit> (URDF requires one)")
         if kind in ("revolute", "prismatic") and not lower < upper:
             raise _bad(f"{where}: lower bound {lower} is not below the upper bound {upper}")
+        dyn = el.find("dynamics")
+        friction = [0.0, 0.0]
+        if dyn is not None:
+            for i, attr in enumerate(("damping", "friction")):
+                x = _float(dyn, attr, f"{where}: <dynamics>", 0.0)
+                if not (math.isfinite(x) and x >= 0.0):
+                    raise _bad(f"{where}: <dynamics {attr}={dyn.get(attr)!r}> must be a finite number >= 0")
+                friction[i] = x
         out.append(UrdfJoint(name, kind, parent.get("link"), child.get("link"), lower, upper,
                              vel if vel > 0 else math.nan, eff if eff > 0 else math.nan,
-                             el.find("mimic") is not None))
+                             el.find("mimic") is not None, *friction))
     if len(out) > MAX_JOINTS:
         raise _bad(f"has {len(out)} joints; the limit is {MAX_JOINTS}")
     if len({j.name for j in out}) != len(out):
@@ -396,5 +407,8 @@ def build_model(robot: UrdfRobot, gravity=(0.0, 0.0, -9.81)):
     if model.nq != model.nv:
         raise _bad("a planned joint has more than one configuration variable")
     model.name = robot.name
+    # the friction as parsed and checked here (Pinocchio reads the same attributes)
+    model.damping = np.array([j.damping for j in robot.joints], float)
+    model.friction = np.array([j.friction for j in robot.joints], float)
     model.gravity = pin.Motion(np.asarray(gravity, float), np.zeros(3))
     return model

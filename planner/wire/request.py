@@ -157,6 +157,10 @@ class PlanRequest(BaseModel):
     search: SearchModel = Field(default_factory=SearchModel)
     dynamics: Flag | None = Field(None, description="torque check and dynamic scaling with the robot's model "
                                                      "(section III.7); default: on with a robot, off without")
+    dynamics_method: Literal["joint", "report"] = Field(
+        "joint", description="section III.7's dynamic scaling: 'joint' slows only the joint whose own inertia breaks "
+                             "its torque limit where it can (never slower than 'report'); 'report': the report's "
+                             "III.7, every joint's pair or connection scaled by K*")
     payload: Flag | PayloadModel = Field(False, description="true: the report's '6 (loaded)' link data (PUMA 600); "
                                                              "or {mass, com, inertia, frame}: a payload on any robot")
     sample_rate: Annotated[float, Strict(), Field(ge=0, le=10000, allow_inf_nan=False)] = 100.0
@@ -425,6 +429,7 @@ class PlanRequest(BaseModel):
             joint_names=names,
             robot=None if info is None else info.key,
             dynamics=dynamics,
+            dynamics_method=self.dynamics_method,
             payload=payload,
             refine=self.refine,
             **self._states(),

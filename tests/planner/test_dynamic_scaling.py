@@ -1,23 +1,31 @@
-"""Section III.7 in the planner: torque-limited plans on the PUMA 600 and a second arm."""
+"""Section III.7 in the planner: torque-limited plans on the PUMA 600 and a second arm, by
+the report's method (``dynamics_method: "report"``) and the per-joint one (the default)."""
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
-from planner import InfeasibleProblem, Limits, Problem, plan
+from planner import InfeasibleProblem, InvalidProblem, Limits, Problem
 from planner.robots import get_robot, puma_dh
 from planner.wire import PlanRequest, plan_request
-from tests.helpers.plans import PUMA_VIA_DEG
+from tests.helpers.plans import PUMA_VIA_DEG, plan_verified
 
 PUMA = get_robot("puma600")
 VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, puma_dh.TABLE2_JERK_DEG
 REPORT_TORQUE = np.array(puma_dh.TABLE2_TORQUE_NM)  # N m, Table 2
 
 
-def puma(torque, payload=False, mode="constrained"):
+def puma(torque, payload=False, mode="constrained", method="joint", continuity="C1"):
     lim = Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper,
                  np.asarray(torque, float))
-    return plan(Problem(np.deg2rad(PUMA_VIA_DEG), lim, mode=mode, robot="puma600", dynamics=True,
-                        payload=payload))
+    return plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), lim, mode=mode, continuity=continuity, robot="puma600",
+                                 dynamics=True, payload=payload, dynamics_method=method))
+
+
+def joint1(limit):
+    tq = REPORT_TORQUE.copy()
+    tq[0] = limit
+    return tq
 
 
 def test_report_limits_do_not_bind_torque_and_ratios_are_reported():
@@ -30,12 +38,10 @@ def test_report_limits_do_not_bind_torque_and_ratios_are_reported():
 
 
 @pytest.mark.parametrize("payload", [False, True], ids=["unloaded", "payload"])
-def test_tight_joint1_torque_engages_local_scaling_that_beats_global_scaling(payload):
+def test_tight_joint1_torque_engages_the_reports_local_scaling_that_beats_global_scaling(payload):
     # Joint 1's axis is vertical: its torque is purely inertial, so slowing down helps. 4 N m
     # is below what the unscaled plan needs (about 4.2 N m unloaded, 4.7 N m with payload).
-    tq = REPORT_TORQUE.copy()
-    tq[0] = 4.0
-    p = puma(tq, payload)
+    p = puma(joint1(4.0), payload, method="report")
     d = p.dynamics
     assert p.verification.ok, p.verification.violations  # includes torque at 1 kHz
     assert p.verification.max_ratio["torque"][0] <= 1.0
@@ -43,6 +49,61 @@ def test_tight_joint1_torque_engages_local_scaling_that_beats_global_scaling(pay
     # only some segments were slowed, and the total grew by less than global scaling needs
     assert len(d.scaled_pairs) < 8
     assert d.unscaled_time < p.total_time < d.global_time
+    assert d.method == d.kept == "report" and d.candidates == {"report": p.total_time}
+
+
+# The report's III.7 on its case with joint 1's limit lowered: the figures of bench/bench_torque.py.
+REPORT_TIMES = {4.0: 14.075, 2.0: 18.948, 1.0: 32.631}
+
+
+@pytest.mark.parametrize("limit", [4.0, 2.0, 1.0])
+def test_report_method_keeps_its_figures(limit):
+    assert puma(joint1(limit), method="report").total_time == pytest.approx(REPORT_TIMES[limit], abs=5e-4)
+
+
+@pytest.mark.parametrize("limit", [4.0, 2.0, 1.0])
+def test_joint_method_is_verified_and_faster_than_the_reports(limit):
+    p = puma(joint1(limit))  # verified with the torque at 1 kHz
+    d = p.dynamics
+    assert d.method == "joint" and d.kept == "joint"
+    assert p.total_time <= d.candidates["report"] and p.total_time < REPORT_TIMES[limit] - 1e-3
+    assert p.total_time == min(d.candidates.values())
+
+
+def test_joint_method_where_joint1s_own_inertia_binds_costs_next_to_nothing():
+    # At 4 N m the excess is joint 1's own M_11 qdd_1 in connections with slack: lowering its
+    # acceleration there alone keeps the unscaled time (13.921 s; the report's rule 14.075 s)
+    p = puma(joint1(4.0))
+    assert p.total_time <= p.dynamics.unscaled_time * (1 + 1e-6)
+    assert p.dynamics.scaled_connections and all(s.joint == 0 for s in p.dynamics.scaled_connections)
+
+
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+def test_joint_method_with_payload_and_either_continuity_is_never_slower(continuity):
+    fast, report = (puma(joint1(4.0), True, method=m, continuity=continuity) for m in ("joint", "report"))
+    assert fast.total_time <= report.total_time
+
+
+def test_unknown_dynamics_method_is_refused_naming_the_field():
+    with pytest.raises(InvalidProblem) as e:
+        Problem(np.deg2rad(PUMA_VIA_DEG), Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower,
+                                                 PUMA.upper, REPORT_TORQUE.copy()),
+                robot="puma600", dynamics=True, dynamics_method="fast")
+    assert e.value.field == "dynamics_method"
+    body = {"robot": "puma600", "units": "deg", "via_points": PUMA_VIA_DEG, "dynamics_method": "fast"}
+    with pytest.raises(ValidationError) as v:
+        PlanRequest.model_validate(body)
+    assert [err["loc"] for err in v.value.errors()] == [("dynamics_method",)]
+
+
+def test_request_dynamics_method_reaches_the_plan():
+    body = {"robot": "puma600", "units": "deg", "via_points": PUMA_VIA_DEG, "sample_rate": 10,
+            "limits": {"velocity": VEL, "acceleration": ACC, "jerk": JERK, "torque": joint1(2.0).tolist()}}
+    default = plan_request(PlanRequest.model_validate(body))
+    report = plan_request(PlanRequest.model_validate({**body, "dynamics_method": "report"}))
+    assert default.report.checks.ok and report.report.checks.ok
+    assert default.report.dynamics.method == "joint" and report.report.dynamics.method == "report"
+    assert default.total_time < report.total_time
 
 
 def test_gravity_beyond_the_limit_is_infeasible_naming_joint_and_via_point():
@@ -74,7 +135,6 @@ def test_second_robot_plans_random_via_points_end_to_end():
     via = rng.uniform(lo, hi, size=(6, ur5.n_joints))
     N = ur5.n_joints
     lim = Limits(np.full(N, 1.5), np.full(N, 3.0), np.full(N, 10.0), ur5.lower, ur5.upper, ur5.effort.copy())
-    p = plan(Problem(via, lim, robot="ur5", dynamics=True, joint_names=list(ur5.joint_names)))
-    assert p.verification.ok, p.verification.violations
+    p = plan_verified(Problem(via, lim, robot="ur5", dynamics=True, joint_names=list(ur5.joint_names)))
     assert len(p.verification.max_ratio["torque"]) == N
     assert p.total_time >= p.lower_bound

@@ -48,7 +48,9 @@ def puma_samples(puma_plans):
 
 
 def _loop_rnea(model, data, q, qd, qdd):
-    return np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(q))])
+    """pinocchio.rnea sample by sample, plus the URDF's friction (the Panda's damping 0.003)."""
+    tau = np.array([pin.rnea(model, data, q[k], qd[k], qdd[k]) for k in range(len(q))])
+    return tau + model.damping * qd + model.friction * np.sign(qd)
 
 
 # --- batched RNEA ----------------------------------------------------------------------------
