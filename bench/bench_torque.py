@@ -7,9 +7,13 @@ link 6 (``payload=True``) under Table 2's torque limits.
 Rows per case:
 
 - OCQS: ``plan(Problem(VIA, limits(torque), robot="puma600", dynamics=True, payload=...))``
-  with ``refine=False``: total time, the planner's verifier (torque at 1 kHz), joint 1's
-  largest |tau| / limit, ``plan()`` time (minimum of the repeats);
-- OCQS + refine: the same with ``refine=True`` (constrained mode: the torque inside the
+  with ``refine=False`` and the default ``dynamics_method="joint"`` (III.7 per joint,
+  planner.dynamics.scaling): total time, the planner's verifier (torque at 1 kHz), joint
+  1's largest |tau| / limit, ``plan()`` time (minimum of the repeats), whose plan the
+  method kept (``report.dynamics.kept``);
+- OCQS, report's III.7: the same with ``dynamics_method="report"`` (section III.7 as
+  printed);
+- OCQS + refine: the default with ``refine=True`` (constrained mode: the torque inside the
   refinement's program), plus ``report.refine``'s kept plan, IPOPT iterations and torque
   rounds;
 - TOPP-RA 0.6.x: ``SplineInterpolator`` (scipy's not-a-knot cubic) through the via-points
@@ -25,7 +29,9 @@ Rows per case:
 Reference: the best-known optimum under the same limits, from a direct transcription with
 the torque constraints, 40 steps per stretch, verified: 13.156 s (4 N m), 13.152 s (2 N m),
 13.463 s (1 N m). Ratios printed: refined / best known (target: within 1 %, i.e. at most
-13.29 s at 2 N m and 13.60 s at 1 N m) and OCQS / TOPP-RA durations (target: at most 1).
+13.29 s at 2 N m and 13.60 s at 1 N m), OCQS / TOPP-RA durations for both III.7 methods
+(target: OCQS alone at most 1) and the new method against the report's (at most 1 by
+construction: it keeps the report's plan when that is faster).
 
     .venv/bin/python bench/bench_torque.py [--repeats 3]
 """
@@ -121,11 +127,13 @@ def main():
     print(head)
     summary = []
     for label, tau, payload, t1 in cases():
-        def problem(r, tau=tau, payload=payload):
-            return Problem(VIA, limits(tau), robot="puma600", dynamics=True, payload=payload, refine=r)
+        def problem(r, method="joint", tau=tau, payload=payload):
+            return Problem(VIA, limits(tau), robot="puma600", dynamics=True, payload=payload, refine=r,
+                           dynamics_method=method)
 
         plan(problem(True))  # build and cache the refinement's program for this case
         base, ms0 = best_of(lambda: plan(problem(False)), args.repeats)
+        rep, ms3 = best_of(lambda: plan(problem(False, "report")), args.repeats)
         ref, ms1 = best_of(lambda: plan(problem(True)), args.repeats)
         tp, ms2 = best_of(lambda tau=tau, payload=payload: toppra_run(tau, payload, solver), args.repeats)
 
@@ -138,7 +146,8 @@ def main():
 
         best = BEST_KNOWN.get(t1)
         print(f"-- {label}" + (f": best known {best:.3f} s" if best else ""))
-        row("OCQS", base, ms0)
+        row("OCQS (III.7 per joint)", base, ms0, f"kept: {base.dynamics.kept}")
+        row("OCQS (report's III.7)", rep, ms3)
         r = ref.refine
         row("OCQS + refine", ref, ms1, f"{r.kept}, {r.iterations}, {r.torque_rounds}"
             + (f" ({r.reason})" if r.reason else ""))
@@ -149,16 +158,19 @@ def main():
             tau_r, acc_r = toppra_overshoot(tp, tau, payload)
             t_tp = tp.duration
             print(f"{'TOPP-RA (' + sname + ')':34s} {t_tp:8.3f} {'-':>5s} {'':9s} {tau_r:8.4f} {acc_r:7.4f} {ms2:8.1f}")
-        summary.append((label, ref.total_time, best, t1, base.total_time, t_tp))
+        summary.append((label, ref.total_time, best, t1, base.total_time, rep.total_time, t_tp))
 
-    print("\nRatios (targets: refined / best known <= 1.01; OCQS / TOPP-RA <= 1)")
-    print(f"{'':34s} {'ref/best':>9s} {'target':>8s} {'OCQS/TOPP-RA':>13s} {'ref/TOPP-RA':>12s}")
-    for label, t_ref, best, t1, t_ocqs, t_tp in summary:
+    print("\nRatios (targets: refined / best known <= 1.01; OCQS (per joint) / TOPP-RA <= 1; per joint / report's"
+          " <= 1)")
+    print(f"{'':34s} {'ref/best':>9s} {'target':>8s} {'OCQS/TOPP-RA':>13s} {'report/TOPP-RA':>15s}"
+          f" {'joint/report':>13s} {'ref/TOPP-RA':>12s}")
+    for label, t_ref, best, t1, t_ocqs, t_rep, t_tp in summary:
         rb = f"{t_ref / best:9.4f}" if best else f"{'-':>9s}"
         tg = f"{'<= ' + format(TARGET[t1], '.2f'):>8s}" if t1 in TARGET else f"{'':8s}"
         ot = f"{t_ocqs / t_tp:13.3f}" if t_tp else f"{'-':>13s}"
+        rt0 = f"{t_rep / t_tp:15.3f}" if t_tp else f"{'-':>15s}"
         rt = f"{t_ref / t_tp:12.3f}" if t_tp else f"{'-':>12s}"
-        print(f"{label:34s} {rb} {tg} {ot} {rt}")
+        print(f"{label:34s} {rb} {tg} {ot} {rt0} {t_ocqs / t_rep:13.3f} {rt}")
 
 
 if __name__ == "__main__":

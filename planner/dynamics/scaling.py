@@ -75,7 +75,8 @@ class DynamicsReport:
     method: str = Field("report", description="the method asked for: 'joint' (the default) or 'report' (III.7 "
                                               "as printed)")
     kept: str = Field("report", description="whose plan was kept: 'joint', 'report' or 'global' (method 'joint' "
-                                            "builds all three and keeps the fastest whose torque holds)")
+                                            "builds all three and keeps the fastest whose torque holds); the "
+                                            "method's name when the torque held without scaling")
     candidates: dict[str, float] = Field(default_factory=dict, description="total time of every plan built (s)")
 
 
@@ -151,9 +152,9 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     """
     lim = _Limits(limits, pairs.dA.shape[0])
     out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
-    rep.method = method
-    if method == "report" or rep.iterations == 0:
-        rep.candidates = {"report": rep.final_time}
+    rep.method = rep.kept = method
+    if method == "report" or rep.iterations == 0:  # the report's plan, or the unscaled one (the torque held)
+        rep.candidates = {method: rep.final_time}
         return out, rep
     rep.candidates = {"report": rep.final_time}
     best, kept = out, "report"

@@ -1,0 +1,91 @@
+"""Random torque-binding problems on the PUMA 600 and the UR5: the per-joint III.7 (the
+default ``dynamics_method``) is verified with its torque at 1 kHz and never slower than the
+report's III.7 on the same problem. A few examples in the default run; thousands with
+``--runslow``.
+
+Joint 1 of both arms turns about the vertical: no gravity, so its limit can be set anywhere
+below the unscaled plan's peak and some time scaling always holds it. A second joint is
+tightened too in some examples, never below 1.2 x the gravity torque of the unscaled path.
+"""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from planner import InfeasibleProblem, Limits, Problem
+from planner.robots import get_robot, load_model, puma_dh
+from tests.helpers.plans import plan_verified
+
+HYP = dict(deadline=None, derandomize=True, database=None,
+           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
+ARMS = {
+    "puma600": (np.deg2rad(puma_dh.TABLE2_VELOCITY_DEG), np.deg2rad(puma_dh.TABLE2_ACCELERATION_DEG),
+                np.deg2rad(puma_dh.TABLE2_JERK_DEG)),
+    "ur5": (np.full(6, 1.5), np.full(6, 3.0), np.full(6, 10.0)),
+}
+
+
+@st.composite
+def torque_binding(draw, robot):
+    info = get_robot(robot)
+    V, A, J = ARMS[robot]
+    n = draw(st.integers(3, 5))
+    lo, hi = np.maximum(info.lower, -2.5), np.minimum(info.upper, 2.5)
+    u = np.array(draw(st.lists(st.lists(st.floats(0.0, 1.0), min_size=6, max_size=6), min_size=n, max_size=n)))
+    via = lo + u * (hi - lo)
+    assume(np.all(np.abs(np.diff(via[:, 0])) > 0.05))  # joint 1 moves in every stretch
+    continuity = draw(st.sampled_from(["C1", "C2"]))
+    mode = draw(st.sampled_from(["constrained", "unconstrained"]))
+    frac = draw(st.floats(0.25, 0.9))
+    second = draw(st.one_of(st.none(), st.tuples(st.integers(1, 5), st.floats(0.6, 0.95))))
+    return info, via, (V, A, J), continuity, mode, frac, second
+
+
+def problem(info, via, vaj, continuity, mode, torque, method="joint"):
+    V, A, J = (x.copy() for x in vaj)
+    lim = Limits(V, A, J, info.lower.copy(), info.upper.copy(), np.asarray(torque, float))
+    return Problem(via, lim, mode=mode, continuity=continuity, robot=info.key, dynamics=True,
+                   joint_names=list(info.joint_names), dynamics_method=method)
+
+
+def check(case):
+    info, via, vaj, continuity, mode, frac, second = case
+    free = plan_verified(problem(info, via, vaj, continuity, mode, info.effort))
+    assume(free.dynamics.iterations == 0)  # the robot's own limits hold, so the peaks below are the motion's
+    model = load_model(info.key)
+    tr = free.trajectory
+    t = tr.sample_times(1000.0)
+    from planner.dynamics import gravity_torques
+
+    gravity = np.abs(gravity_torques(model, model.createData(), tr.evaluate(t, 0))).max(axis=0)
+    peak = np.asarray(free.verification.max_ratio.torque) * info.effort
+    torque = info.effort.copy()
+    torque[0] = frac * peak[0]
+    if second is not None:
+        j, f = second
+        torque[j] = min(info.effort[j], max(f * peak[j], 1.2 * gravity[j]))
+    try:
+        report = plan_verified(problem(info, via, vaj, continuity, mode, torque, "report"))
+    except InfeasibleProblem:  # the slowed path's gravity reaches a limit: for either method
+        assume(False)
+    fast = plan_verified(problem(info, via, vaj, continuity, mode, torque))  # verified with the torque
+    assert fast.dynamics.method == "joint" and report.dynamics.method == "report"
+    assert fast.dynamics.iterations > 0 or fast.total_time == free.total_time
+    assert fast.total_time <= report.total_time
+    assert max(fast.verification.max_ratio.torque) <= 1.0 + 1e-6
+
+
+@pytest.mark.parametrize("robot", sorted(ARMS))
+@settings(max_examples=2, **HYP)
+@given(data=st.data())
+def test_random_torque_binding_problems_are_verified_and_never_slower_than_the_reports(robot, data):
+    check(data.draw(torque_binding(robot)))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", sorted(ARMS))
+@settings(max_examples=1000, **HYP)
+@given(data=st.data())
+def test_random_torque_binding_problems_many(robot, data):
+    check(data.draw(torque_binding(robot)))
