@@ -244,20 +244,24 @@ def lower_bounds(problem: Problem) -> np.ndarray:
 def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     """The per-joint bounds, the synchronised bound (constrained mode: every joint passes
     via-point i at one instant; None in unconstrained mode) and the best of them."""
+    lim = problem.limits
+    jerk = lim.jerk if problem.continuity == "C2" else None
+    start = end = None
     if problem.moving_ends:
         # from and to a moving state: the v+a bound with the boundary velocities (valid in C2
-        # too, whose plans keep the same V and A); the jerk-aware and synchronised bounds
-        # assume rest at both ends
-        lim = problem.limits
+        # too, whose plans keep the same V and A); the synchronised bound takes the states
         per_joint = va_lower_bound_moving(problem.via_points, lim.velocity, lim.acceleration,
                                           problem.start_velocity, problem.end_velocity, excursion(problem))
-        return per_joint, None, float(per_joint.max())
-    per_joint = lower_bounds(problem)
+        zero = np.zeros(problem.N)
+        state = lambda x: zero if x is None else np.asarray(x, float)  # noqa: E731
+        start = (state(problem.start_velocity), state(problem.start_acceleration))
+        end = (state(problem.end_velocity), state(problem.end_acceleration))
+    else:
+        per_joint = lower_bounds(problem)
     sync = None
     if problem.mode == "constrained":
-        lim = problem.limits
-        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration,
-                                        jlim=lim.jerk if problem.continuity == "C2" else None)
+        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration, jlim=jerk,
+                                        start=start, end=end, excursion=excursion(problem) if start else None)
     return per_joint, sync, max(float(per_joint.max()), sync or 0.0)
 
 
@@ -365,7 +369,8 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     refined = None
     if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
         traj, refined = refine_plan(problem, via, keep, index, traj,
-                                    problem_dynamics(problem) if problem.dynamics else None, lower_bound=lb)
+                                    problem_dynamics(problem) if problem.dynamics else None, lower_bound=lb,
+                                    started=t_start)
     check = None  # judged in the user's units and numbers (_judged)
     rows = _table(stats, pairs, timing, assumed, problem.N)
     ms = (time.perf_counter() - t_start) * 1e3

@@ -61,6 +61,9 @@ class RefineReport:
     dilation: float = Field(1.0, description="time factor (>= 1) applied to the solver's answer to meet every "
                                              "limit exactly")
     kept: Literal["refined", "ocqs"] = Field("ocqs", description="which plan the response carries")
+    windows: int = Field(0, description="a long program is refined by windows of consecutive stretches (two "
+                                        "passes, the second straddling the first's seams): how many were solved")
+    windows_refined: int = Field(0, description="of those, how many were faster and kept")
     reason: str = Field("", description="why the OCQS plan was kept, when it was")
     torque_rounds: int = Field(0, description="re-solves with lowered limits on stretches over a torque limit")
 
@@ -514,7 +517,8 @@ PROGRAM_TORQUE_ROUNDS = 3  # re-solves with the program's torque limits lowered 
 TORQUE_TIGHTEN = 2e-3  # relative: the program's torque limits, so that the torque between its points holds too
 
 
-def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0):
+def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0,
+                started: float | None = None):
     """The refinement step of :func:`planner.plan.plan`: OCQS's final plan ``ocqs`` (its
     via instants over all original rows) in, (trajectory, RefineReport) out, the better
     verified of the two plans.
@@ -528,6 +532,7 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     answer, up to TORQUE_ROUNDS times; then one global time scaling by the worst K*.
     """
     t0 = time.perf_counter()
+    deadline = (t0 if started is None else started) + REFINE_BUDGET  # the windows' solves stop there
     lim = problem.limits
     rep = RefineReport(ocqs_time=ocqs.total_time, steps=steps)
     names = problem.joint_names
@@ -541,7 +546,8 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
                      "at their own times and wait at rest)"
         rep.compute_ms = (time.perf_counter() - t0) * 1e3
         return ocqs, rep
-    if at_bound or size > MAX_STEPS:
+    windowed = problem.mode == "constrained" and via.shape[0] - 1 > WINDOW
+    if at_bound or (size > MAX_STEPS and not windowed):
         rep.reason = ("OCQS's plan is at the lower bound: it is optimal already" if size <= MAX_STEPS else
                       f"too large to refine: {via.shape[0] - 1} stretches x {steps} steps x {via.shape[1]} joints "
                       f"= {size} steps, over {MAX_STEPS}")
@@ -559,16 +565,11 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
         # the torque inside the program: the arm can fold while a joint accelerates
         kw.update(torque=(problem.robot, problem.payload), torque_limit=np.asarray(lim.torque, float))
     try:
-        sol = solve(*args, start=start, **kw)
-        for _ in range(2):  # bulged past a position bound between nodes: pull the bounds in
-            if not _leaves_bounds(sol.trajectory, lim):
-                break
-            kw["margin"] = 1.5
-            sol = solve(*args, x0=sol.x, **kw)
-        traj = sol.trajectory
-        rep.solver_status, rep.iterations, rep.dilation = sol.status, sol.iterations, sol.dilation
-        if dyn is not None:
-            traj = _torque_rounds(dyn, lim.torque, problem.torque_rate, sol, args, kw, rep)
+        if windowed:
+            traj = _refine_windows(start, args, kw, lim, rep, deadline)
+            rep.solver_status = f"{rep.windows_refined} of {rep.windows} windows refined"
+        else:
+            traj = _refine_whole(problem, args, kw, start, dyn, lim, rep)
     except InvalidProblem:
         raise
     except Exception as exc:  # the solver's failure keeps OCQS's plan; the report says why
@@ -586,6 +587,129 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
         rep.kept, rep.gain = "refined", ocqs.total_time - traj.total_time
     rep.compute_ms = (time.perf_counter() - t0) * 1e3
     return (traj if rep.kept == "refined" else ocqs), rep
+
+
+def _solve_within_bounds(args, kw, lim, start) -> Solution:
+    """A solve from ``start``, then, where the exact pieces bulge past a position bound
+    between nodes, again from its answer with the bounds pulled in (twice at most; ``kw``
+    keeps the margin for what follows)."""
+    sol = solve(*args, start=start, **kw)
+    for _ in range(2):
+        if not _leaves_bounds(sol.trajectory, lim):
+            break
+        kw["margin"] = 1.5
+        sol = solve(*args, x0=sol.x, **kw)
+    return sol
+
+
+def _refine_whole(problem, args, kw, start: Trajectory, dyn, lim, rep: RefineReport) -> Trajectory:
+    """One transcription of the whole program from OCQS's plan, its position-bound
+    re-solves and its torque rounds."""
+    sol = _solve_within_bounds(args, kw, lim, start)
+    rep.solver_status, rep.iterations, rep.dilation = sol.status, sol.iterations, sol.dilation
+    if dyn is not None:
+        return _torque_rounds(dyn, lim.torque, problem.torque_rate, sol, args, kw, rep)
+    return sol.trajectory
+
+
+WINDOW = 12  # stretches: a constrained program with more is refined by windows of this many
+# s from the plan's start after which no window's solve starts; the windows after it keep OCQS's pieces
+# (the service's budget is 30 s by default: this leaves room for the last solve and the verification)
+REFINE_BUDGET = 20.0
+
+
+class _View:
+    """The part of a plan between its via-points a and b, in local time: what
+    :func:`_initial` samples a window's start from."""
+
+    def __init__(self, traj: Trajectory, a: int, b: int):
+        self.traj, self.t0 = traj, float(traj.via_times[0, a])
+        self.via_times = np.asarray(traj.via_times[:, a:b + 1], float) - self.t0
+
+    def evaluate(self, t, order=0):
+        return self.traj.evaluate(np.asarray(t, float) + self.t0, order)
+
+
+def _cut(traj: Trajectory, t0: float, t1: float) -> list:
+    """Joint by joint, the pieces of ``traj`` on [t0, t1] in local time (from t0): (breaks,
+    coeffs, kinds); a piece across t0 or t1 is rebased and cut there."""
+    out = []
+    for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds):
+        b, c = np.asarray(b, float), np.asarray(c, float)
+        i0 = int(np.clip(np.searchsorted(b, t0, side="right") - 1, 0, len(c) - 1))
+        i1 = int(np.clip(np.searchsorted(b, t1, side="left"), i0 + 1, len(c)))
+        cc = c[i0:i1].copy()
+        cc[0] = poly.rebase(cc[0], t0 - b[i0])
+        bb = np.concatenate([[t0], b[i0 + 1:i1], [t1]]) - t0
+        keep = np.diff(bb) > 0
+        if not keep.any():  # a window of no duration: one piece of none
+            keep[0] = True
+        out.append((np.concatenate([bb[:-1][keep], bb[-1:]]), cc[keep], [k[i0 + i] for i in np.flatnonzero(keep)]))
+    return out
+
+
+def _stitch(parts: list, via_times: list, names) -> Trajectory:
+    """Consecutive windows (each :func:`_cut`'s form, with its local via instants) as one plan."""
+    N = len(parts[0])
+    breaks, coeffs, kinds = [[] for _ in range(N)], [[] for _ in range(N)], [[] for _ in range(N)]
+    vts, t = [np.zeros(1)], 0.0
+    for part, vt in zip(parts, via_times):
+        for j, (b, c, k) in enumerate(part):
+            breaks[j].append(b[:-1] + t)
+            coeffs[j].append(c)
+            kinds[j] += list(k)
+        vts.append(np.asarray(vt[1:], float) + t)
+        t += float(part[0][0][-1])
+    br = [np.concatenate(b + [[t]]) for b in breaks]
+    vt = np.concatenate(vts)
+    vt[-1] = t
+    return Trajectory(br, [np.vstack(c) for c in coeffs], kinds, np.tile(vt, (N, 1)), list(names))
+
+
+def _as_part(traj: Trajectory) -> list:
+    return [(np.asarray(b, float), np.asarray(c, float), list(k))
+            for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds)]
+
+
+def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadline: float) -> Trajectory:
+    """A long constrained program refined by windows of WINDOW consecutive stretches, each a
+    transcription between the plan's own states at its first and last via-point (the
+    problem's boundary states at the ends), kept where it is faster and within every limit:
+    the seams stay continuous, so the plan stays one. A second pass of windows straddling
+    the first's seams lets the states there improve. No solve starts after ``deadline``
+    (perf_counter); the windows after it keep their pieces. Linear in the program's length."""
+    via, V, A, J = args[:4]
+    S = via.shape[0] - 1
+    ends, steps, c2 = kw["ends"], kw["steps"], kw["continuity"] == "C2"
+    cur = start
+    for first in (0, WINDOW // 2):
+        edges = sorted({0, S, *range(first, S, WINDOW)})
+        parts, vts = [], []
+        for a, b in zip(edges[:-1], edges[1:]):
+            vt = np.asarray(cur.via_times[0], float)
+            part, local = _cut(cur, vt[a], vt[b]), vt[a:b + 1] - vt[a]
+            if time.perf_counter() < deadline:
+                sa, sb = (cur.evaluate(np.array([vt[i]]), 1)[0] for i in (a, b))
+                aa, ab = ((cur.evaluate(np.array([vt[i]]), 2)[0] if c2 else np.zeros(len(V))) for i in (a, b))
+                e = Ends(ends.v0 if a == 0 else sa, ends.a0 if a == 0 else aa,
+                         ends.v1 if b == S else sb, ends.a1 if b == S else ab)
+                rep.windows += 1
+                try:
+                    sol = _solve_within_bounds((via[a:b + 1], *args[1:]), {**kw, "ends": e}, lim, _View(cur, a, b))
+                    win = sol.trajectory
+                    rep.iterations += sol.iterations
+                    if (win.total_time < local[-1] and _dilation(win, V, A, J, steps).max() <= 1.0
+                            and not _leaves_bounds(win, lim)):
+                        part, local = _as_part(win), np.asarray(win.via_times[0], float)
+                        rep.windows_refined += 1
+                except InvalidProblem:
+                    raise
+                except Exception:  # this window keeps its pieces
+                    pass
+            parts.append(part)
+            vts.append(local)
+        cur = _stitch(parts, vts, kw["names"])
+    return cur
 
 
 def _leaves_bounds(traj: Trajectory, lim) -> bool:

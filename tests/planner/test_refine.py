@@ -672,3 +672,56 @@ def test_refinements_in_parallel_threads_do_not_crash_and_agree():
 
     ref = planned(puma_case("C2"))
     assert in_threads(lambda: planned(puma_case("C2")).total_time) == [ref.total_time] * 3
+
+
+# ---- windows: a long program refined by windows of consecutive stretches -----------------
+
+
+def walk_problem(n: int, continuity: str, refine: bool, seed: int = 7) -> Problem:
+    """n via-points of a seeded 6-joint random walk inside the PUMA 600's ranges (5 % from
+    its bounds), Table 2's limits, no dynamics."""
+    lim = puma_limits()
+    rng = np.random.default_rng(seed)
+    span = lim.upper - lim.lower
+    lo, hi = lim.lower + 0.05 * span, lim.upper - 0.05 * span
+    x, rows = rng.uniform(lo, hi), []
+    for _ in range(n):
+        rows.append(x)
+        x = x + rng.normal(0.0, 0.1 * span)
+        x = np.clip(np.where(x < lo, 2 * lo - x, np.where(x > hi, 2 * hi - x, x)), lo, hi)
+    return Problem(np.array(rows), puma_limits(), continuity=continuity, refine=refine, dynamics=False)
+
+
+@needs_casadi
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+def test_a_long_program_is_refined_by_windows_verified_and_never_slower(continuity, monkeypatch):
+    monkeypatch.setattr(refine_mod, "WINDOW", 4)  # 9 stretches: windows of 4, 4, 1 then 2, 4, 3
+    plain = planned(walk_problem(10, continuity, False))
+    p = planned(walk_problem(10, continuity, True))  # verified: the seams are continuous to the verifier
+    assert_report_consistent(p, plain)
+    r = p.refine
+    assert r.windows == 6 and 0 < r.windows_refined <= r.windows
+    assert r.kept == "refined" and p.total_time < plain.total_time
+    assert p.total_time >= p.lower_bound
+    via_instants = np.asarray(p.trajectory.via_times)
+    assert (via_instants == via_instants[0]).all() and np.all(np.diff(via_instants[0]) > 0)
+
+
+@needs_casadi
+def test_windows_come_within_a_percent_of_refining_the_whole_program(monkeypatch):
+    whole = planned(walk_problem(13, "C1", True))  # 12 stretches: one program (WINDOW = 12)
+    assert whole.refine.windows == 0
+    monkeypatch.setattr(refine_mod, "WINDOW", 4)
+    windows = planned(walk_problem(13, "C1", True))
+    assert windows.refine.windows > 0
+    assert windows.total_time <= whole.total_time * 1.01
+
+
+@needs_casadi
+def test_windows_past_the_budget_keep_ocqs_pieces(monkeypatch):
+    monkeypatch.setattr(refine_mod, "WINDOW", 4)
+    monkeypatch.setattr(refine_mod, "REFINE_BUDGET", 0.0)  # no window may start
+    plain = planned(walk_problem(10, "C1", False))
+    p = planned(walk_problem(10, "C1", True))
+    assert p.refine.windows == 0 and p.refine.kept == "ocqs" and p.refine.reason
+    assert_report_consistent(p, plain)
