@@ -15,6 +15,7 @@ from typing import Annotated, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, Strict, ValidationInfo, field_validator, model_validator
 
+from .. import refine as refinement
 from ..errors import InvalidProblem
 from ..problem import Limits, Problem, SearchOptions
 from ..robots import RobotInfo, get_robot, robot_from_urdf
@@ -248,6 +249,8 @@ class PlanRequest(BaseModel):
         if self.trajectory_points == "via_points" and self.mode != "constrained":
             raise InvalidProblem("one point per via-point needs constrained mode (unconstrained, the joints pass "
                                  "via-point i at different instants)", field="trajectory_points")
+        if self.refine and not refinement.available():  # refused here too: a worker process plans it later
+            raise InvalidProblem(refinement.MISSING, field="refine")
         self._robot = info = _robot_info(self.robot)
         if self.robot is None and self.dynamics:
             raise InvalidProblem("the dynamics need a robot model; with robot null the plan is kinematic",
