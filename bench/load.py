@@ -15,9 +15,10 @@ Prints requests sent, answered, failed and lost, the status codes, p50/p99 laten
 answered requests, plans per second, and the /health latency under load. Only loopback
 addresses are accepted.
 
-Without ``--url`` it starts a server for each of ``--pools`` in turn (``OCQS_PLANNING_POOL``:
-``threads``, ``processes``; the other ``OCQS_*`` settings from the environment) and ends with
-the plans per second of each and their ratio to the first. The clients ask for gzip as
+Without ``--url`` it starts a server for each of ``--pools`` (``OCQS_PLANNING_POOL``:
+``threads``, ``processes``; the other ``OCQS_*`` settings from the environment), loads them in
+turns (``--rounds`` times) and ends with the plans per second of each and their ratio to the
+first. The clients ask for gzip as
 httpx does (``Accept-Encoding: gzip, deflate``) unless ``--no-gzip``.
 """
 
@@ -227,9 +228,11 @@ def main(argv: list[str] | None = None) -> int:
                    help="without --url: the OCQS_PLANNING_POOL of each server started in turn "
                         "(default threads,processes)")
     p.add_argument("--no-gzip", dest="gzip", action="store_false", help="ask for uncompressed responses")
+    p.add_argument("--rounds", type=int, default=1, help="without --url: load each server this many times, in "
+                   "turns (default 1)")
     args = p.parse_args(argv)
-    if args.clients < 1 or args.duration <= 0:
-        p.error("--clients must be >= 1 and --duration > 0")
+    if args.clients < 1 or args.duration <= 0 or args.rounds < 1:
+        p.error("--clients and --rounds must be >= 1 and --duration > 0")
     pools = [k.strip() for k in args.pools.split(",") if k.strip()]
     if not pools or set(pools) - {"threads", "processes"}:
         p.error("--pools: a comma-separated list of threads, processes")
@@ -255,17 +258,24 @@ def main(argv: list[str] | None = None) -> int:
         if not is_loopback(args.url):
             p.error(f"{args.url}: only loopback addresses (127.0.0.1, ::1, localhost)")
         return go(args.url.rstrip("/"))[0]
-    status, rates = 0, {}
-    for pool in pools:
-        print(f"\n== OCQS_PLANNING_POOL={pool}")
-        with local_server(planning_pool=pool) as (url, pid):
-            code, rates[pool] = go(url, pid)
-        status = max(status, code)
-    if len(rates) > 1:
+    status, rates = 0, {pool: [] for pool in pools}
+    with contextlib.ExitStack() as servers:  # all up at once; the idle ones take no CPU
+        started = {pool: servers.enter_context(local_server(planning_pool=pool)) for pool in pools}
+        for r in range(args.rounds):
+            for pool in pools:
+                print(f"\n== OCQS_PLANNING_POOL={pool}" + (f", round {r + 1} of {args.rounds}" if args.rounds > 1 else ""))
+                code, rate = go(*started[pool])
+                rates[pool].append(rate)
+                status = max(status, code)
+    if len(pools) > 1:
         first = pools[0]
-        print("\nplans per second: " + ", ".join(
-            f"{k} {v:.2f}" + ("" if k == first else f" ({v / rates[first]:.2f} x {first})" if rates[first] else "")
-            for k, v in rates.items()) + f" on {os.cpu_count()} cores")
+        # Each round's ratio is of two runs a minute apart: on a shared machine, the median of
+        # those moves less than the ratio of the medians.
+        ratios = {k: [v / f for v, f in zip(vs, rates[first]) if f] for k, vs in rates.items()}
+        print("\nplans per second" + (f" (median of {args.rounds} rounds)" if args.rounds > 1 else "") + ": " +
+              ", ".join(f"{k} {np.median(v):.2f}" + ("" if k == first or not ratios[k] else
+                                                     f" ({np.median(ratios[k]):.2f} x {first})")
+                        for k, v in rates.items()) + f" on {os.cpu_count()} cores")
     return status
 
 
