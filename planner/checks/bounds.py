@@ -11,6 +11,11 @@ zero at the plan's start and end): at least :func:`stretch_time_c2`, the exact m
 time of such a stretch, proved in docs/ALGORITHM.md ("Lower bound"). The sum over stretches
 bounds the joint; the maximum over joints bounds any trajectory through these via-points,
 in either mode.
+
+In constrained mode the joints share their via instants: :func:`synchronised_lower_bound`,
+the best chain of windows of consecutive segments, each joint's velocity (C2: and
+acceleration) at a junction shared by the windows on both sides (:func:`coupled_lower_bound`),
+with moving ends too. Every piece is a theorem in docs/ALGORITHM.md ("Lower bound").
 """
 
 from __future__ import annotations
@@ -400,7 +405,7 @@ def _longest_chain(n, wa, wb, wt):
     return best[n - 1]
 
 
-def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = None, jlim=None) -> float:
+def _window_chain_bound(via: np.ndarray, vlim, alim, span: int | None = None, jlim=None) -> float:
     """A lower bound on the total time of every plan whose joints pass via-point i at one
     shared instant (constrained mode), verified within the verifier's tolerances.
 
@@ -429,3 +434,632 @@ def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = Non
     order = np.argsort(wins[:, 1], kind="stable")
     best = _longest_chain(n, wins[order, 0], wins[order, 1], wt[order])
     return float(best) * (1.0 - MARGIN) * (1.0 - 1e-12)
+
+
+# ---- the coupled synchronised bound: a joint's velocity shared by neighbouring windows --------
+
+
+@njit(cache=True)
+def _tstar(D, u, v, V, A):
+    """The double integrator's minimum time from velocity u to v over the displacement D
+    (connections.c1.min_time, scalar), in a form without cancellation: each of the peak's
+    differences v_p - u, v_p - v as (v_p^2 - u^2) / (v_p + u) when u >= 0, the cruise's
+    V^2 - u^2 as (V - u)(V + u); its rounding stays within a few ulps of the result."""
+    T0 = abs(v - u) / A
+    D0 = 0.5 * (u + v) * T0
+    s = 1.0 if D >= D0 else -1.0
+    d, ua, ub = s * D, s * u, s * v
+    W = max((2.0 * A * d + ua * ua + ub * ub) / 2.0, 0.0)
+    vp = np.sqrt(W)
+    if vp <= V:
+        ka = A * d + 0.5 * (ub - ua) * (ub + ua)  # vp^2 - ua^2
+        kb = A * d + 0.5 * (ua - ub) * (ua + ub)  # vp^2 - ub^2
+        ta = ka / (vp + ua) if (ua >= 0.0 and vp + ua > 0.0) else vp - ua
+        tb = kb / (vp + ub) if (ub >= 0.0 and vp + ub > 0.0) else vp - ub
+        T = (max(ta, 0.0) + max(tb, 0.0)) / A
+    else:
+        ramps = ((V - ua) * (V + ua) + (V - ub) * (V + ub)) / (2.0 * A)
+        T = ((V - ua) + (V - ub)) / A + (d - ramps) / V
+    return max(T, T0)
+
+
+@njit(cache=True)
+def _between(lo, hi, u, v, V, A):
+    """min of _tstar(D, u, v) over D in [lo, hi]: at D0 clipped (T* grows away from D0)."""
+    D0 = 0.5 * (u + v) * abs(v - u) / A
+    return _tstar(min(max(D0, lo), hi), u, v, V, A)
+
+
+@njit(cache=True)
+def _to_rest(d, lo, hi, V, A):
+    """Least time from a velocity in [lo, hi] (along the travel) to rest beyond a distance d:
+    min over D >= d of T*(D; u, 0), which decreases in u up to min(V, sqrt(2 A d)) and
+    increases beyond, so its minimum over [lo, hi] is there, clipped into it."""
+    u = min(max(min(V, np.sqrt(2.0 * A * d)), lo), hi)
+    return _between(d, np.inf, u, 0.0, V, A)
+
+
+@njit(cache=True)
+def _reach(d, u, V, A):
+    """Least time to travel d >= 0 from velocity u (along the travel, |u| <= V), the end free:
+    full acceleration up to V (the position never exceeds that profile's); decreasing in u."""
+    if d <= 0.0:
+        return 0.0
+    ramp = (V - u) * (V + u) / (2.0 * A)
+    if d <= ramp:
+        sq = np.sqrt(u * u + 2.0 * A * d)
+        return 2.0 * d / (sq + u) if u > 0.0 else (sq - u) / A  # no cancellation either way
+    return (V - u) / A + (d - ramp) / V
+
+
+@njit(cache=True)
+def _from_rest(lo_d, hi_d, lo, hi, V, A):
+    """min of T*(D; 0, v) over D in [lo_d, hi_d] (lo_d > 0) and v in [lo, hi]: with D at
+    D0(v) clipped, a function of v decreasing up to min(V, sqrt(2 A lo_d)) and increasing
+    beyond (docs/ALGORITHM.md), so taken there, clipped into [lo, hi]."""
+    v = min(max(min(V, np.sqrt(2.0 * A * lo_d)), lo), hi)
+    return _between(lo_d, hi_d, 0.0, v, V, A)
+
+
+@njit(cache=True)
+def _phases_scalar(w, k):
+    """Scalar :func:`_phases` (units A = J = 1)."""
+    ts = 2.0 * np.sqrt(w) if w <= 1.0 else w + 1.0
+    tf = np.sqrt(2.0 * w) if w <= 0.5 else w + 0.5
+    df = (2.0 / 3.0) * w * tf if w <= 0.5 else 0.5 * w * w + 0.5 * w - 1.0 / 24.0
+    return k * ts + (2 - k) * tf, k * 0.5 * w * ts + (2 - k) * df
+
+
+@njit(cache=True)
+def _stretch(d, V, A, J, k):
+    """Scalar :func:`stretch_time_c2` (C1 when J = inf: the rest-to-rest time)."""
+    if d <= 0.0:
+        return 0.0
+    if not np.isfinite(J):
+        return d / V + V / A if d >= V * V / A else 2.0 * np.sqrt(d / A)
+    t0, x0 = A / J, A ** 3 / (J * J)
+    delta, nu = d / x0, V / (A * A / J)
+    t_nu, d_nu = _phases_scalar(nu, k)
+    if delta >= d_nu:
+        return (t_nu + (delta - d_nu) / nu) * t0
+    if k == 0:
+        coef, d_low, d_high, const = 4.0 * np.sqrt(2.0) / 3.0, 2.0 / 3.0, 2.0 / 3.0, 1.0 / 12.0
+    elif k == 2:
+        coef, d_low, d_high, const = 2.0, 2.0, 2.0, 0.0
+    else:
+        coef, d_low, d_high, const = 1.0 + 2.0 * np.sqrt(2.0) / 3.0, 0.5 ** 1.5 + 1.0 / 3.0, 47.0 / 24.0, 1.0 / 24.0
+    if delta <= d_low:
+        w = (delta / coef) ** (2.0 / 3.0)
+    elif delta >= d_high:
+        c = delta + const
+        w = 2.0 * c / (1.0 + np.sqrt(1.0 + 4.0 * c))
+    else:
+        lo, hi = np.sqrt(0.5), 1.0
+        for _ in range(60):
+            s = 0.5 * (lo + hi)
+            if s * s * s + 0.5 * s ** 4 + 0.5 * s * s - 1.0 / 24.0 < delta:
+                lo = s
+            else:
+                hi = s
+        w = lo * lo
+    return _phases_scalar(w, k)[0] * t0
+
+
+@njit(cache=True)
+def _brake(u, alpha, A, J):
+    """(time, distance) for a velocity u >= 0 to reach 0 from the acceleration alpha (both
+    along the velocity) under a >= -A and jerk >= -J: the velocity stays above the envelope
+    u + integral of max(-A, alpha - J s), whose first zero and whose integral up to it these
+    are; both increase with u and with alpha. J = inf: C1, u / A and u^2 / 2A."""
+    if u <= 0.0:
+        return 0.0, 0.0
+    if not np.isfinite(J):
+        return u / A, 0.5 * u * u / A
+    alpha = min(max(alpha, -A), A)
+    t1 = (alpha + A) / J  # the acceleration reaches -A
+    v1 = u + alpha * t1 - 0.5 * J * t1 * t1
+    if v1 > 0.0:
+        x1 = u * t1 + 0.5 * alpha * t1 * t1 - J * t1 ** 3 / 6.0
+        return t1 + v1 / A, x1 + 0.5 * v1 * v1 / A
+    sq = np.sqrt(alpha * alpha + 2.0 * J * u)
+    if alpha >= 0.0:
+        t = (alpha + sq) / J
+    elif sq - alpha > 0.0:
+        t = 2.0 * u / (sq - alpha)
+    else:  # u too small to register against J
+        return 0.0, 0.0
+    return t, u * t + 0.5 * alpha * t * t - J * t ** 3 / 6.0
+
+
+@njit(cache=True)
+def _rise_free_scalar(w, A, J):
+    """Duration and displacement of the fastest free rise to w (R_w, docs/ALGORITHM.md)."""
+    x = w * J / (A * A)
+    t = np.sqrt(2.0 * x) if x <= 0.5 else x + 0.5
+    D = (2.0 / 3.0) * x * t if x <= 0.5 else 0.5 * x * x + 0.5 * x - 1.0 / 24.0
+    return t * A / J, D * A ** 3 / (J * J)
+
+
+@njit(cache=True)
+def _rise_time(gain, alpha, A, J):
+    """Least time for the velocity to gain ``gain`` > 0 from the acceleration alpha, ending
+    with a = 0 (a <= min(A, alpha + J s, J (tau - s))): the root of the envelope's integral;
+    increasing in gain, decreasing in alpha."""
+    if gain <= 0.0:
+        return 0.0
+    if alpha > 0.0 and 2.0 * J * gain < alpha * alpha:
+        return np.sqrt(2.0 * gain / J)
+    Gc = (2.0 * A * A - alpha * alpha) / (2.0 * J)
+    if gain >= Gc:
+        return (2.0 * A - alpha) / J + (gain - Gc) / A
+    p = np.sqrt((2.0 * J * gain + alpha * alpha) / 2.0)
+    return (2.0 * p - alpha) / J
+
+
+@njit(cache=True)
+def _peak_at_start(d, u, beta, A, J):
+    """C2, the peak velocity u at the start with the acceleration -beta <= 0 there: a lower
+    bound on the time to a zero-velocity instant beyond d. In reversed time the velocity
+    rises from zero (a free) to u, reached with slope beta; Lemma 1's argument keeps it
+    below the free rise to u' = u + beta^2 / 2J up to the point where that rise has slope
+    beta (and below u): covered distance at most D_u + u (T - t_u), so T >= t_u +
+    (d - D_u) / u, else T >= d / u. The envelope rises with u and beta: the time falls."""
+    up = u + beta * beta / (2.0 * J)
+    t_r, D_r = _rise_free_scalar(up, A, J)
+    s = beta / J  # the last part of that rise, from u to u'
+    t_u = t_r - s
+    D_u = D_r - up * s + J * s ** 3 / 6.0
+    if d >= D_u:
+        return t_u + (d - D_u) / u
+    # the envelope alone covers d before t_u: the root of its integral, by bisection (lower end)
+    a_p = min(A, np.sqrt(2.0 * up * J))
+    hold = t_r - a_p / J
+    lo, hi = 0.0, t_u
+    for _ in range(60):
+        tm = 0.5 * (lo + hi)
+        if tm <= hold:
+            x = 0.5 * A * tm * tm
+        else:
+            r = tm - hold
+            x = 0.5 * a_p * hold * hold + a_p * hold * r + 0.5 * a_p * r * r - J * r ** 3 / 6.0
+        if x < d:
+            lo = tm
+        else:
+            hi = tm
+    return lo
+
+
+@njit(cache=True)
+def _lost(gain, alpha, A, J):
+    """The area between w = u + gain and the start's envelope u + integral of
+    min(A, alpha + J s) (capped at w): distance a rise from (u, alpha) to w loses against
+    a cruise at w, at least; increasing in gain, decreasing in alpha."""
+    if gain <= 0.0:
+        return 0.0
+    t1 = (A - alpha) / J
+    g1 = (A * A - alpha * alpha) / (2.0 * J)
+    if gain <= g1:
+        sq = np.sqrt(alpha * alpha + 2.0 * J * gain)
+        tau = 2.0 * gain / (alpha + sq) if alpha > 0.0 else (sq - alpha) / J
+        return gain * tau - 0.5 * alpha * tau * tau - J * tau ** 3 / 6.0
+    return gain * t1 - 0.5 * alpha * t1 * t1 - J * t1 ** 3 / 6.0 + (gain - g1) ** 2 / (2.0 * A)
+
+
+@njit(cache=True)
+def _toward_plain(d, ulo, uhi, alo, ahi, V, A, J):
+    """The interior-peak part of :func:`_toward` without the rise's loss: max(f(w), g(w)),
+    f = rise + t_R increasing in w and g = t_R(w) + max(0, d - D_R(w)) / w decreasing up to
+    the w* with D_R(w*) = d (the theorem above, one rise); its minimum over w in [ulo, V]
+    bracketed by bisection, the bracket's lower side taken (on [lo, ws] every w is below
+    wh, where g >= g(wh), or above wl, where f >= f(wl); beyond ws, f >= f(ws) and
+    g >= t_R(ws))."""
+    x = d * J * J / A ** 3  # w* in units A^2 / J, then shrunk: g decreases up to it
+    ws = (x / (2.0 * np.sqrt(2.0) / 3.0)) ** (2.0 / 3.0) if x <= 1.0 / 3.0 else \
+        4.0 * (x + 1.0 / 24.0) / (1.0 + np.sqrt(1.0 + 8.0 * (x + 1.0 / 24.0)))
+    ws = min(ws * (A * A / J) * (1.0 - 1e-9), V)
+    lo = max(ulo + max(alo, 0.0) ** 2 / (2.0 * J), 1e-300)
+    if lo >= V:
+        return np.inf
+
+    def f(w):
+        return _rise_time(w - uhi, ahi, A, J) + _rise_free_scalar(w, A, J)[0]
+
+    def g(w):
+        t, D = _rise_free_scalar(w, A, J)
+        return t + max(0.0, d - D) / w
+
+    if ws <= lo:
+        return max(f(lo), g(lo))
+    tail = max(f(ws), _rise_free_scalar(ws, A, J)[0])
+    if f(lo) >= g(lo):
+        inner = f(lo)
+    elif f(ws) <= g(ws):
+        inner = g(ws)
+    else:
+        wl, wh = lo, ws
+        for _ in range(48):
+            wm = 0.5 * (wl + wh)
+            if f(wm) < g(wm):
+                wl = wm
+            else:
+                wh = wm
+        inner = min(f(wl), g(wh))
+    return min(inner, tail)
+
+
+@njit(cache=True)
+def _toward(d, ulo, uhi, alo, ahi, V, A, J):
+    """C2: a lower bound on the time from a velocity in [ulo, uhi] (0 <= ulo, towards the
+    end) and an acceleration in [alo, ahi] to a zero-velocity instant beyond d. With the
+    peak velocity at the start (only when alpha <= 0): :func:`_peak_at_start`. Else the
+    peak w is interior (a = 0 there): the rise to it takes at least _rise_time(w - u, alpha)
+    and loses at least _lost(w - u, alpha) against w, the fall takes at least t_R(w) and
+    loses lambda_R(w) = w t_R - D_R (Lemma 1 reversed), so T >= rise + t_R(w) and
+    T >= (d + lambda_R(w) + lost) / w; rise + t_R increases with w, lambda_R and lost too,
+    so on a piece [w1, w2] of [ulo, V] the bound is at least max(rise(w1) + t_R(w1),
+    (d + lambda_R(w1) + lost(w1)) / w2); the smallest over 32 pieces is taken."""
+    if d <= 0.0:
+        return 0.0
+    at_start = _peak_at_start(d, uhi, -min(alo, 0.0), A, J) if (alo <= 0.0 and uhi > 0.0) else np.inf
+    lo = max(ulo + max(alo, 0.0) ** 2 / (2.0 * J), 1e-300)  # with alpha > 0 the peak is above u + alpha^2 / 2J
+    if lo >= V:
+        return at_start
+    inner = np.inf
+    M = 32
+    w1 = lo
+    for k in range(M):
+        w2 = lo + (V - lo) * (k + 1) / M if k < M - 1 else V
+        t_r, D_r = _rise_free_scalar(w1, A, J)
+        gain = w1 - uhi
+        f = _rise_time(gain, ahi, A, J) + t_r
+        g = (d + (w1 * t_r - D_r) + _lost(gain, ahi, A, J)) / w2
+        inner = min(inner, max(f, g))
+        w1 = w2
+    return min(at_start, max(inner, _toward_plain(d, ulo, uhi, alo, ahi, V, A, J)))
+
+
+@njit(cache=True)
+def _to_zero(d, ulo, uhi, alo, ahi, V, A, J, rr):
+    """A lower bound on the time from a velocity in [ulo, uhi] and an acceleration in
+    [alo, ahi] (along the travel) to a zero-velocity instant beyond the distance d: the C1
+    time (:func:`_to_rest`); moving towards it the braking time and (C2) :func:`_toward`;
+    moving away the time to stop plus the stretch from rest over d and the distance
+    the stop took (its C1 or C2 bound). A box with both signs: the smaller of its halves."""
+    if ulo < 0.0 < uhi:
+        return min(_to_zero(d, ulo, 0.0, alo, ahi, V, A, J, rr), _to_zero(d, 0.0, uhi, alo, ahi, V, A, J, rr))
+    t = _to_rest(d, ulo, uhi, V, A)
+    if ulo >= 0.0:
+        t = max(t, _brake(ulo, alo, A, J)[0])
+        if np.isfinite(J):
+            t = max(t, _toward(d, ulo, uhi, alo, ahi, V, A, J))
+    else:
+        tb, xb = _brake(-uhi, -ahi, A, J)
+        t = max(t, tb + _stretch(d + xb, V, A, J, 0))
+    return t
+
+
+@njit(cache=True)
+def _monotone_time(Dlo, Dhi, Dt, alo, ahi, ar, blo, bhi, br, V, A):
+    """A lower bound on the time of a window without an interior reversal, from a velocity in
+    [alo, ahi] to one in [blo, bhi] (both along the travel), over a displacement in
+    [Dlo, Dhi] and a travel of at least Dt. ``ar`` (``br``) >= 0: that end's interval is
+    [-ar, ar] about rest (then the rest formula applies, less its Lipschitz slack 2 ar / A);
+    -1: not about rest."""
+    t = max(_reach(Dt, ahi, V, A), _reach(Dt, bhi, V, A), max(0.0, blo - ahi, alo - bhi) / A)
+    if Dlo > 0.0:
+        if ar >= 0.0:
+            t = max(t, _from_rest(Dlo, Dhi, blo, bhi, V, A) - 2.0 * ar / A)
+        if br >= 0.0:  # in reversed time the end is a start and the start's velocity an end's
+            t = max(t, _from_rest(Dlo, Dhi, alo, ahi, V, A) - 2.0 * br / A)
+    return t
+
+
+@njit(cache=True)
+def _window_shape(x, wa, wb, slack, n, closed_start, closed_end):
+    """Per window (a, b) of one joint's values: the number m of its monotone stretches, the
+    first and last stretch (distance shortened by slack, direction), the displacement along
+    the first stretch's direction; and the stretches between zero-velocity instants
+    (window, distance, ends with a = 0), a closed plan end (at rest) counted among them."""
+    nw = len(wa)
+    m_ = np.zeros(nw, np.int64)
+    dF = np.zeros(nw)
+    sF = np.ones(nw)
+    dL = np.zeros(nw)
+    sL = np.ones(nw)
+    Dc = np.zeros(nw)
+    cap = 0
+    for w in range(nw):
+        cap += wb[w] - wa[w] + 1
+    win = np.zeros(cap, np.int64)
+    dist = np.zeros(cap)
+    rest = np.zeros(cap)
+    e = np.empty(n + 1)
+    c = 0
+    for w in range(nw):
+        a, b = wa[w], wb[w]
+        m = 0
+        e[0] = x[a]
+        ext = x[a]
+        sgn = 0.0
+        for i in range(a + 1, b + 1):
+            v = x[i]
+            if v == x[i - 1]:
+                continue
+            if sgn == 0.0:
+                sgn = 1.0 if v > x[a] else -1.0
+                ext = v
+            elif (v - ext) * sgn > 0.0:
+                ext = v
+            elif (ext - v) * sgn > slack:
+                m += 1
+                e[m] = ext
+                sgn = -sgn
+                ext = v
+        m += 1
+        e[m] = ext if (sgn != 0.0 and abs(x[b] - ext) <= slack) else x[b]
+        m_[w] = m
+        dF[w] = max(abs(e[1] - e[0]) - slack, 0.0)
+        sF[w] = 1.0 if e[1] >= e[0] else -1.0
+        dL[w] = max(abs(e[m] - e[m - 1]) - slack, 0.0)
+        sL[w] = 1.0 if e[m] >= e[m - 1] else -1.0
+        Dc[w] = sF[w] * (x[b] - x[a])
+        cs = closed_start and a == 0
+        ce = closed_end and b == n - 1
+        for k in range(m):
+            inner = (0 < k < m - 1) or (k == 0 and cs and (m > 1 or ce)) or (k == m - 1 and ce and (m > 1 or cs))
+            if not inner:
+                continue
+            win[c] = w
+            dist[c] = max(abs(e[k + 1] - e[k]) - slack, 0.0)
+            rest[c] = (1.0 if (k == 0 and cs) else 0.0) + (1.0 if (k == m - 1 and ce) else 0.0)
+            c += 1
+    return m_, dF, sF, dL, sL, Dc, win[:c], dist[:c], rest[:c]
+
+
+@njit(cache=True)
+def _wtime(m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, so, eo,
+           avlo, avhi, aalo, aahi, ar, bvlo, bvhi, balo, bahi, br, V, A, J):
+    """One joint's window time with its velocity and acceleration at via a in the boxes
+    [avlo, avhi] x [aalo, aahi] and at via b in [bvlo, bvhi] x [balo, bahi]. An end not
+    open (``so``, ``eo``) is a plan end at rest, its stretch counted in ``mid``."""
+    if m >= 2:
+        t = mid
+        if so:  # along the first stretch
+            if sF > 0:
+                t += _to_zero(dF, avlo, avhi, aalo, aahi, V, A, J, rrF)
+            else:
+                t += _to_zero(dF, -avhi, -avlo, -aahi, -aalo, V, A, J, rrF)
+        if eo:  # in reversed time, along the last stretch: velocity sL v, acceleration -sL a
+            if sL > 0:
+                t += _to_zero(dL, bvlo, bvhi, -bahi, -balo, V, A, J, rrL)
+            else:
+                t += _to_zero(dL, -bvhi, -bvlo, balo, bahi, V, A, J, rrL)
+        return t
+    if not (so or eo):
+        return mid
+    if sF > 0:  # along the travel: the start's velocity and acceleration, the end's velocity
+        u0, u1, q0, q1, w0, w1, r0, r1 = avlo, avhi, aalo, aahi, bvlo, bvhi, -bahi, -balo
+    else:
+        u0, u1, q0, q1, w0, w1, r0, r1 = -avhi, -avlo, -aahi, -aalo, -bvhi, -bvlo, balo, bahi
+    t = _monotone_time(Dc - slack, Dc + slack, dF, u0, u1, ar, w0, w1, br, V, A)
+    # moving away at one end: stop first, then the travel (to the other end: at rest when it
+    # is a closed plan end, else free); moving towards a closed end at rest: brake
+    if so and u1 <= 0.0:
+        tb, xb = _brake(-u1, -q1, A, J)
+        t = max(t, tb + (_reach(dF + xb, 0.0, V, A) if eo else _stretch(dF + xb, V, A, J, 1)))
+    if eo and w1 <= 0.0:
+        tb, xb = _brake(-w1, -r1, A, J)
+        t = max(t, tb + (_reach(dF + xb, 0.0, V, A) if so else _stretch(dF + xb, V, A, J, 1)))
+    if so and not eo and u0 >= 0.0:
+        t = max(t, _brake(u0, q0, A, J)[0])
+    if eo and not so and w0 >= 0.0:
+        t = max(t, _brake(w0, r0, A, J)[0])
+    return t
+
+
+@njit(cache=True)
+def _coupled_chain(n, K, wa, wb, m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, V, A, J,
+                   kvlo, kvhi, kalo, kahi, moving, sb, eb):
+    """The longest chain of windows with one joint's velocity and acceleration at each
+    junction shared by the windows on both sides of it: L[c, j, k], a lower bound on via
+    c's instant when joint j passes it in box k (kvlo..kvhi x kalo..kahi), by dynamic
+    programming over the windows sorted by their ends (docs/ALGORITHM.md, "Coupled
+    windows"). ``sb``, ``eb`` (N, 5): the boxes of the plan's start and end states and their
+    rest radius (-1: not about rest). Returns via n-1's bound."""
+    N = len(V)
+    L = np.zeros((n, N, K))
+    Lf = np.zeros(n)
+    nw = len(wa)
+    Wdef = np.zeros(N)
+    Wa = np.zeros((N, K))
+    Wb = np.zeros((N, K))
+    w = 0
+    for b in range(1, n):
+        Lf[b] = Lf[b - 1]
+        if b < n - 1:
+            for j in range(N):
+                for k in range(K):
+                    L[b, j, k] = Lf[b - 1]
+        while w < nw and wb[w] == b:
+            a = wa[w]
+            so = moving or a > 0
+            eo = moving or b < n - 1
+            for i in range(N):
+                if a == 0:
+                    p0, p1, p2, p3, p4 = sb[i, 0], sb[i, 1], sb[i, 2], sb[i, 3], sb[i, 4]
+                else:
+                    p0, p1, p2, p3, p4 = -V[i], V[i], -A[i], A[i], -1.0
+                if b == n - 1:
+                    q0, q1, q2, q3, q4 = eb[i, 0], eb[i, 1], eb[i, 2], eb[i, 3], eb[i, 4]
+                else:
+                    q0, q1, q2, q3, q4 = -V[i], V[i], -A[i], A[i], -1.0
+                mi, md, df, sf, dl, sl, dc, sk = m[i, w], mid[i, w], dF[i, w], sF[i, w], dL[i, w], sL[i, w], \
+                    Dc[i, w], slack[i]
+                f0, f1, f2 = rrF[i, w], rrL[i, w], rr1[i, w]
+                Wdef[i] = _wtime(mi, md, df, sf, dl, sl, dc, sk, f0, f1, f2, so, eo,
+                                 p0, p1, p2, p3, p4, q0, q1, q2, q3, q4, V[i], A[i], J[i])
+                for k in range(K):
+                    if a > 0:
+                        Wa[i, k] = _wtime(mi, md, df, sf, dl, sl, dc, sk, f0, f1, f2, so, eo,
+                                          kvlo[i, k], kvhi[i, k], kalo[i, k], kahi[i, k], -1.0,
+                                          q0, q1, q2, q3, q4, V[i], A[i], J[i])
+                    if b < n - 1:
+                        Wb[i, k] = _wtime(mi, md, df, sf, dl, sl, dc, sk, f0, f1, f2, so, eo,
+                                          p0, p1, p2, p3, p4,
+                                          kvlo[i, k], kvhi[i, k], kalo[i, k], kahi[i, k], -1.0, V[i], A[i], J[i])
+            # the three slowest joints at default ends: the rest of a max with one or two excluded
+            i1 = i2 = i3 = -1
+            for i in range(N):
+                if i1 < 0 or Wdef[i] > Wdef[i1]:
+                    i1, i2, i3 = i, i1, i2
+                elif i2 < 0 or Wdef[i] > Wdef[i2]:
+                    i2, i3 = i, i2
+                elif i3 < 0 or Wdef[i] > Wdef[i3]:
+                    i3 = i
+            for j in range(N if b < n - 1 else 1):
+                for k in range(K if b < n - 1 else 1):
+                    best = -np.inf
+                    for jp in range(N if a > 0 else 1):
+                        r = 0.0
+                        for i in (i1, i2, i3):
+                            if i >= 0 and not (b < n - 1 and i == j) and not (a > 0 and i == jp):
+                                r = Wdef[i]
+                                break
+                        worst = np.inf
+                        for kp in range(K if a > 0 else 1):
+                            if a > 0 and b < n - 1 and jp == j:
+                                if m[j, w] >= 2:  # the two edges add up separately
+                                    t = Wa[j, kp] + Wb[j, k] - Wdef[j]
+                                else:
+                                    t = _wtime(m[j, w], mid[j, w], dF[j, w], sF[j, w], dL[j, w], sL[j, w], Dc[j, w],
+                                               slack[j], rrF[j, w], rrL[j, w], rr1[j, w], so, eo,
+                                               kvlo[j, kp], kvhi[j, kp], kalo[j, kp], kahi[j, kp], -1.0,
+                                               kvlo[j, k], kvhi[j, k], kalo[j, k], kahi[j, k], -1.0, V[j], A[j], J[j])
+                                f = max(r, t)
+                            else:
+                                f = r
+                                if a > 0:
+                                    f = max(f, Wa[jp, kp])
+                                if b < n - 1:
+                                    f = max(f, Wb[j, k])
+                            val = (L[a, jp, kp] if a > 0 else 0.0) + f
+                            if val < worst:
+                                worst = val
+                        if worst > best:
+                            best = worst
+                    if b < n - 1:
+                        if best > L[b, j, k]:
+                            L[b, j, k] = best
+                    elif best > Lf[b]:
+                        Lf[b] = best
+            w += 1
+        if b < n - 1:
+            for j in range(N):
+                lo = np.inf
+                for k in range(K):
+                    lo = min(lo, L[b, j, k])
+                Lf[b] = max(Lf[b], lo)
+            for j in range(N):
+                for k in range(K):
+                    L[b, j, k] = max(L[b, j, k], Lf[b])
+    return Lf[n - 1]
+
+
+def _default_grid(n: int, c2: bool) -> tuple[int, int]:
+    """(velocity, acceleration) intervals per joint: fine for short programs, coarse for long
+    ones, so that the bound stays a small part of the plan's compute (any grid is valid)."""
+    if n <= 10:
+        return (24, 4) if c2 else (24, 1)
+    if n <= 24:
+        return (12, 2) if c2 else (16, 1)
+    return (8, 1) if n <= 64 else (4, 1)
+
+
+def _boxes(V, A, Kv: int, Ka: int):
+    """(N, Kv Ka) boxes of the velocity and acceleration grid: Kv equal velocity intervals over
+    [-V, V] (Kv even: 0 is a break point) times Ka equal acceleration intervals over [-A, A]."""
+    V, A = np.asarray(V, float), np.asarray(A, float)
+    gv, ga = np.linspace(-1.0, 1.0, Kv + 1), np.linspace(-1.0, 1.0, Ka + 1)
+    iv, ia = np.repeat(np.arange(Kv), Ka), np.tile(np.arange(Ka), Kv)
+    return (V[:, None] * gv[iv][None, :], V[:, None] * gv[iv + 1][None, :],
+            A[:, None] * ga[ia][None, :], A[:, None] * ga[ia + 1][None, :])
+
+
+def coupled_lower_bound(via: np.ndarray, vlim, alim, jlim=None, start=None, end=None, excursion=None,
+                        span: int | None = None, grid: tuple[int, int] | None = None) -> float:
+    """The synchronised bound with each junction's velocity (C2: and acceleration) shared by
+    the windows on both sides: for every plan whose joints pass via-point i at one shared
+    instant (constrained mode), from the start state ``start`` = (velocity, acceleration),
+    (N,) each, to ``end`` (None: at rest), verified within the verifier's tolerances.
+    docs/ALGORITHM.md, "Lower bound", coupled windows. ``grid``: (velocity, acceleration)
+    intervals per joint (default: (12, 6) in C2, (12, 1) in C1, coarser for long programs)."""
+    from .verify import JUMP_RTOL
+
+    via = np.asarray(via, float)
+    n, N = via.shape
+    if n < 2:
+        return 0.0
+    V, A = np.asarray(vlim, float), np.asarray(alim, float)
+    c2 = jlim is not None
+    J = np.asarray(jlim, float) if c2 else np.full(N, np.inf)
+    moving = start is not None or end is not None
+    zero = np.zeros(N)
+    v0, a0 = (zero, zero) if start is None else (np.asarray(start[0], float), np.asarray(start[1], float))
+    v1, a1 = (zero, zero) if end is None else (np.asarray(end[0], float), np.asarray(end[1], float))
+    slack = 2.0 * position_tolerance(via, excursion)
+    if span is None:
+        span = n if n <= 24 else 8
+    if grid is None:
+        grid = _default_grid(n, c2)
+    Kv, Ka = grid
+    wins = np.array(windows(n, [_turning_rows(via[:, j]) for j in range(N)], span), np.int64)
+    wins = wins[np.argsort(wins[:, 1], kind="stable")]
+    wa, wb = np.ascontiguousarray(wins[:, 0]), np.ascontiguousarray(wins[:, 1])
+    nw = len(wins)
+    m = np.zeros((N, nw), np.int64)
+    mid, dF, sF, dL, sL, Dc, rrF, rrL, rr1 = (np.zeros((N, nw)) for _ in range(9))
+
+    def stretch(d, j, k):  # from zero velocity to zero velocity, k ends with a = 0
+        return stretch_time_c2(d, V[j], A[j], J[j], k) if c2 else rest_to_rest_time(d, V[j], A[j])
+
+    for j in range(N):
+        mj, dF[j], sF[j], dL[j], sL[j], Dc[j], win, dist, rest = _window_shape(
+            np.ascontiguousarray(via[:, j]), wa, wb, float(slack[j]), n, not moving, not moving)
+        m[j] = mj
+        mid[j] = np.bincount(win, weights=stretch(dist, j, rest), minlength=nw)
+        rrF[j], rrL[j], rr1[j] = stretch(dF[j], j, 0), stretch(dL[j], j, 0), stretch(dF[j], j, 1)
+    # the boundary states a verified plan can have: within the verifier's jump tolerance, and
+    # 2e-9 |v| (4e-9 |a|) for the slow-down of its limit tolerance; at rest exactly rest, as
+    # the per-joint bounds take it
+    def box(v, a):
+        dv = JUMP_RTOL * V + 2e-9 * np.abs(v)
+        da = JUMP_RTOL * A + 4e-9 * np.abs(a)
+        lo_a, hi_a = (np.maximum(a - da, -A), np.minimum(a + da, A)) if c2 else (-A, A)
+        return np.stack([np.maximum(v - dv, -V), np.minimum(v + dv, V), lo_a * np.ones(N), hi_a * np.ones(N),
+                         np.where(v == 0.0, dv, -1.0)], axis=1)
+
+    if moving:
+        sb, eb = box(v0, a0), box(v1, a1)
+    else:
+        sb = eb = np.stack([zero, zero, zero, zero, zero], axis=1)
+    kvlo, kvhi, kalo, kahi = _boxes(V, A, Kv, Ka)
+    best = _coupled_chain(n, Kv * Ka, wa, wb, m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, V, A, J,
+                          kvlo, kvhi, kalo, kahi, moving, sb, eb)
+    return float(best) * (1.0 - MARGIN) * (1.0 - 1e-12)
+
+
+def synchronised_lower_bound(via: np.ndarray, vlim, alim, span: int | None = None, jlim=None, start=None,
+                             end=None, excursion=None, grid: tuple[int, int] | None = None) -> float:
+    """A lower bound on the total time of every plan whose joints pass via-point i at one
+    shared instant (constrained mode), from the start state ``start`` = (velocity,
+    acceleration) to ``end`` (None: at rest), verified within the verifier's tolerances;
+    with ``jlim`` for C2 plans. The best of the window chain (free speeds at the windows'
+    edges, :func:`_window_chain_bound`, at rest only) and the coupled windows
+    (:func:`coupled_lower_bound`); both theorems (docs/ALGORITHM.md, "Lower bound")."""
+    try:
+        coupled = coupled_lower_bound(via, vlim, alim, jlim, start, end, excursion, span, grid)
+    except ArithmeticError:  # limits beyond the float range of a piece: the window chain still holds
+        coupled = 0.0
+    if start is not None or end is not None:
+        return coupled
+    return max(coupled, _window_chain_bound(via, vlim, alim, span, jlim))

@@ -1,8 +1,14 @@
 """The synchronised lower bound (constrained mode): a theorem, never above a verified plan.
 
-docs/ALGORITHM.md, "The synchronised bound": windows of consecutive segments take every
-joint at least its window time, disjoint windows follow each other in time, and the best
-chain of them is computed exactly (the optimum of the window LP).
+docs/ALGORITHM.md, "The synchronised bound" and "Coupled windows": windows of consecutive
+segments take every joint at least its window time, disjoint windows follow each other in
+time, and the best chain of them is computed exactly (the optimum of the window LP); with
+one joint's velocity (C2: and acceleration) at each junction shared by the windows on both
+sides, in boxes of a grid, by dynamic programming. The pieces are checked against the
+time-optimal profiles (connections.c1 / Ruckig's in connections.c2), their monotonicity
+claims on dense grids, and the bound against verified plans (OCQS, refined, stopping at
+every via-point) of random problems with moving ends, tiny moves next to large ones and
+joints holding still.
 """
 
 from __future__ import annotations
@@ -11,28 +17,57 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
+import planner.refine as refine_pkg
 from planner.checks.bounds import (
     MARGIN,
+    _between,
+    _brake,
+    _from_rest,
     _longest_chain,
+    _lost,
+    _peak_at_start,
+    _reach,
+    _rise_time,
+    _stretch,
+    _to_rest,
+    _to_zero,
     _turning_rows,
     _window_times,
+    _wtime,
+    coupled_lower_bound,
     edge_time,
+    rest_to_rest_time,
+    stretch_time_c2,
     synchronised_lower_bound,
     va_lower_bound,
     windows,
 )
+from planner.connections.c1 import min_time as min_time_c1
+from planner.connections.c2 import min_time as min_time_c2
+from planner.connections.table import NoConnection
+from planner.errors import PlannerError
 from planner.problem import Limits, Problem, SearchOptions
 from tests.helpers.plans import plan_verified, puma_problem
 
 REFINED_C1 = 13.156  # s, the report's case refined (docs/REPRODUCTION.md); the best known 13.151 s
+REFINED_C2 = 16.046  # s, in C2; the best known 16.032 s
 
 
-def test_the_report_case_is_bounded_at_12_59_s_and_the_refined_plan_within_1_045():
+def test_the_report_case_is_bounded_at_12_88_s_and_the_refined_plan_within_1_022():
     p = plan_verified(puma_problem(refine=True))
-    assert 12.59 <= p.lower_bound_synchronised <= 13.151
+    assert 12.88 <= p.lower_bound_synchronised <= 13.151
     assert p.lower_bound == p.lower_bound_synchronised
     assert p.total_time == pytest.approx(REFINED_C1, abs=1e-3)
-    assert p.gap <= 1.045
+    assert p.gap <= 1.022
+
+
+def test_the_report_case_in_c2_is_bounded_at_15_08_s_and_the_refined_plan_within_1_064():
+    """Not yet the issue's 1.045 (the bound would need 15.35 s): docs/ALGORITHM.md."""
+    p = plan_verified(puma_problem(continuity="C2", refine=True))
+    assert 15.08 <= p.lower_bound_synchronised <= 16.032
+    assert p.lower_bound == p.lower_bound_synchronised
+    assert p.total_time == pytest.approx(REFINED_C2, abs=2e-3)
+    assert p.gap <= 1.064
 
 
 def test_unconstrained_mode_has_no_synchronised_bound():
@@ -137,3 +172,238 @@ def test_many_random_c2_plans_stay_above_the_synchronised_bound(seed):
     for search in (True, False):
         p = plan_verified(random_problem(np.random.default_rng(5000 + seed), "C2", search))
         assert p.lower_bound_synchronised <= p.total_time * (1 + 1e-12)
+
+
+# --- the coupled windows' pieces against the time-optimal profiles ----------------------------
+
+def _ruckig(p1, v0, a0, v1, a1, V, A, J):
+    try:
+        return min_time_c2(0.0, v0, a0, p1, v1, a1, V, A, J)
+    except NoConnection:
+        return np.inf
+
+
+def _limits(rng):
+    return tuple(10.0 ** rng.uniform(-1, 1, 3))
+
+
+def test_the_scalar_stretch_time_is_the_closed_form():
+    rng = np.random.default_rng(11)
+    for _ in range(400):
+        d, (V, A, J), k = 10.0 ** rng.uniform(-3, 2), _limits(rng), int(rng.integers(0, 3))
+        assert _stretch(d, V, A, J, k) == pytest.approx(float(stretch_time_c2(d, V, A, J, k)), rel=1e-13)
+        assert _stretch(d, V, A, np.inf, k) == pytest.approx(float(rest_to_rest_time(d, V, A)), rel=1e-13)
+
+
+@pytest.mark.parametrize("c2", [False, True])
+def test_an_edge_takes_at_least_the_bound_from_every_state_of_its_box(c2):
+    """From a state (u, alpha) in a box to a zero-velocity instant beyond d: every
+    time-optimal profile from a sampled state of the box, over sampled displacements >= d and
+    end accelerations, takes at least the box's bound (C1: connections.c1.min_time)."""
+    rng = np.random.default_rng(21 + c2)
+    checked = 0
+    for _ in range(300):
+        (V, A, J), d = _limits(rng), 10.0 ** rng.uniform(-2, 1)
+        u = np.sort(rng.uniform(-V, V, 2))
+        if rng.uniform() < 0.3:
+            u = np.array([0.0, u[1]]) if u[1] > 0 else np.array([u[0], 0.0])
+        al = np.sort(rng.uniform(-A, A, 2)) if c2 else np.array([-A, A])
+        b = _to_zero(d, u[0], u[1], al[0], al[1], V, A, J if c2 else np.inf, 0.0)
+        for uu in np.linspace(u[0], u[1], 4):
+            for aa in (np.linspace(al[0], al[1], 3) if c2 else [0.0]):
+                if c2:
+                    best = min(_ruckig(D, uu, aa, 0.0, ae, V, A, J) for D in d * np.array([1.0, 1.05, 1.3, 2.0])
+                               for ae in np.linspace(-A, A, 7) * (1 - 1e-9))
+                else:
+                    best = min(float(min_time_c1(0.0, uu, D, 0.0, V, A)) for D in d * np.array([1.0, 1.05, 1.3, 2.0, 4.0]))
+                if np.isfinite(best):
+                    checked += 1
+                    assert b <= best * (1 + 1e-9), (V, A, J, d, u, al, uu, aa, b, best)
+    assert checked > 500
+
+
+@pytest.mark.parametrize("c2", [False, True])
+def test_a_monotone_window_takes_at_least_the_bound_between_any_states_of_its_boxes(c2):
+    """A window without an interior reversal (m = 1) from (v_a, a_a) to (v_b, a_b) over the
+    displacement D (either end possibly a plan end at rest): the time-optimal profile between
+    sampled states of the boxes takes at least the bound."""
+    rng = np.random.default_rng(31 + c2)
+    checked = 0
+    for _ in range(400):
+        (V, A, J), D = _limits(rng), 10.0 ** rng.uniform(-2, 1) * rng.choice([-1.0, 1.0])
+        Jc = J if c2 else np.inf
+        so, eo = bool(rng.uniform() < 0.8), bool(rng.uniform() < 0.8)
+        if not (so or eo):
+            so = True
+
+        def box(V, A):
+            v = np.sort(rng.uniform(-V, V, 2))
+            a = np.sort(rng.uniform(-A, A, 2)) if c2 else np.array([-A, A])
+            return v, a
+
+        (va, aa), (vb, ab) = box(V, A), box(V, A)
+        if not so:
+            va, aa = np.zeros(2), np.zeros(2)
+        if not eo:
+            vb, ab = np.zeros(2), np.zeros(2)
+        sF = 1.0 if D >= 0 else -1.0
+        b = _wtime(1, 0.0, abs(D), sF, abs(D), sF, abs(D), 0.0, 0.0, 0.0, 0.0, so, eo,
+                   va[0], va[1], aa[0], aa[1], -1.0 if so else 0.0, vb[0], vb[1], ab[0], ab[1], -1.0 if eo else 0.0,
+                   V, A, Jc)
+        for x in np.linspace(va[0], va[1], 3):
+            for y in np.linspace(vb[0], vb[1], 3):
+                for p in (np.linspace(aa[0], aa[1], 3) if c2 and so else [0.0]):
+                    for q in (np.linspace(ab[0], ab[1], 3) if c2 and eo else [0.0]):
+                        t = _ruckig(D, x, p, y, q, V, A, J) if c2 else float(min_time_c1(0.0, x, D, y, V, A))
+                        if np.isfinite(t):
+                            checked += 1
+                            assert b <= t * (1 + 1e-9), (V, A, J, D, va, aa, vb, ab, x, y, p, q, b, t)
+    assert checked > 1000
+
+
+def test_the_monotone_pieces_are_monotone_where_the_proof_says():
+    """_brake rises with u and alpha, _rise_time rises with the gain and falls with alpha,
+    _lost likewise, _peak_at_start falls with u and beta, _reach falls with u: the box
+    bounds take them at the box's corners."""
+    rng = np.random.default_rng(41)
+    for _ in range(200):
+        V, A, J = _limits(rng)
+        g = np.linspace(0.0, 1.0, 41)
+        u, al, d = rng.uniform(0.01, 1) * V, rng.uniform(-A, A), 10.0 ** rng.uniform(-2, 1)
+        seqs = [
+            ([_brake(x * V, al, A, J)[0] for x in g], 1), ([_brake(x * V, al, A, J)[1] for x in g], 1),
+            ([_brake(u, A * (2 * x - 1), A, J)[0] for x in g], 1), ([_brake(u, A * (2 * x - 1), A, J)[1] for x in g], 1),
+            ([_rise_time(x * V, al, A, J) for x in g], 1), ([_rise_time(u, A * (2 * x - 1), A, J) for x in g], -1),
+            ([_lost(x * V, al, A, J) for x in g], 1), ([_lost(u, A * (2 * x - 1), A, J) for x in g], -1),
+            ([_peak_at_start(d, 0.01 * V + x * V, 0.3 * A, A, J) for x in g], -1),
+            ([_peak_at_start(d, u, x * A, A, J) for x in g], -1),
+            ([_reach(d, V * (2 * x - 1), V, A) for x in g], -1),
+        ]
+        for vals, sign in seqs:
+            steps = sign * np.diff(vals)
+            assert np.all(steps >= -1e-12 * max(1.0, np.max(np.abs(vals)))), (V, A, J, u, al, d, vals)
+
+
+def test_the_unimodal_pieces_take_their_minimum_where_the_proof_says():
+    """_to_rest and _from_rest minimise over a velocity interval at one clipped point: no
+    point of a dense grid of the interval gives less."""
+    rng = np.random.default_rng(51)
+    for _ in range(300):
+        V, A, _ = _limits(rng)
+        d = 10.0 ** rng.uniform(-2, 1)
+        lo, hi = np.sort(rng.uniform(-V, V, 2))
+        grid = np.linspace(lo, hi, 201)
+        t = _to_rest(d, lo, hi, V, A)
+        assert t <= min(_between(d, np.inf, x, 0.0, V, A) for x in grid) * (1 + 1e-12)
+        dh = d * (1 + rng.uniform(0, 0.5))
+        t = _from_rest(d, dh, lo, hi, V, A)
+        assert t <= min(_between(d, dh, 0.0, x, V, A) for x in grid) * (1 + 1e-12)
+
+
+def test_a_finer_grid_never_lowers_the_report_case_much_and_every_grid_is_below_the_best_known():
+    p = puma_problem()
+    via, lim = p.via_points, p.limits
+    for grid in ((2, 1), (8, 2), (24, 4)):
+        c1 = coupled_lower_bound(via, lim.velocity, lim.acceleration, grid=(grid[0], 1))
+        c2 = coupled_lower_bound(via, lim.velocity, lim.acceleration, lim.jerk, grid=grid)
+        assert c1 <= 13.151 and c2 <= 16.032
+    assert c1 >= 12.88 and c2 >= 15.08
+
+
+# --- against verified plans of random problems ------------------------------------------------
+
+def _stop_plan_time(prob: Problem) -> float:
+    """The time of a plan stopping at every via-point: per segment the slowest joint's
+    time-optimal move (from the start state, to the end state), the others waiting at rest.
+    inf when a boundary state has no such move."""
+    via, lim = prob.via_points, prob.limits
+    n, N = via.shape
+    z = np.zeros(N)
+    v = [z] * n
+    a = [z] * n
+    if prob.start_velocity is not None:
+        v[0] = np.asarray(prob.start_velocity, float)
+    if prob.end_velocity is not None:
+        v[-1] = np.asarray(prob.end_velocity, float)
+    if prob.start_acceleration is not None:
+        a[0] = np.asarray(prob.start_acceleration, float)
+    if prob.end_acceleration is not None:
+        a[-1] = np.asarray(prob.end_acceleration, float)
+    if n == 2 and prob.moving_ends:
+        return np.inf  # one segment between two moving states: no waiting
+    total = 0.0
+    for k in range(n - 1):
+        seg = 0.0
+        for j in range(N):
+            if prob.continuity == "C2":
+                t = _ruckig(via[k + 1, j] - via[k, j], v[k][j], a[k][j], v[k + 1][j], a[k + 1][j],
+                            lim.velocity[j], lim.acceleration[j], lim.jerk[j])
+            else:
+                t = float(min_time_c1(via[k, j], v[k][j], via[k + 1, j], v[k + 1][j], lim.velocity[j],
+                                      lim.acceleration[j]))
+            seg = max(seg, t)
+        total += seg
+    return total
+
+
+def _mixed_problem(rng, continuity: str, search: bool, refine: bool = False, moving: bool = False) -> Problem:
+    """3-8 via-points, 1-4 joints, limits over two decades; some joints holding still, some
+    moving a thousandth of the others; with ``moving`` a start and an end state."""
+    n, N = int(rng.integers(3, 9)), int(rng.integers(1, 5))
+    via = rng.uniform(-2, 2, (n, N))
+    kind = rng.uniform(size=N)
+    via[:, kind < 0.15] = 0.3  # holding still
+    tiny = (kind >= 0.15) & (kind < 0.3)
+    via[:, tiny] = 1e-3 * via[:, tiny]
+    scale = 10.0 ** rng.uniform(-1, 1, 3)
+    V, A, J = rng.uniform(0.3, 2, N) * scale[0], rng.uniform(0.3, 2, N) * scale[1], rng.uniform(0.3, 3, N) * scale[2]
+    lim = Limits(V, A, J, np.full(N, -np.inf), np.full(N, np.inf))
+    kw = {}
+    if moving:
+        for end in ("start", "end"):
+            if rng.uniform() < 0.75:
+                vel = rng.uniform(-0.8, 0.8, N) * V * (rng.uniform(size=N) < 0.8)
+                kw[f"{end}_velocity"] = vel
+                if continuity == "C2":
+                    room = np.sqrt(np.maximum(2.0 * J * (V - np.abs(vel)), 0.0))  # keeps |v| <= V reachable
+                    kw[f"{end}_acceleration"] = rng.uniform(-1, 1, N) * np.minimum(A, room) * 0.8
+    return Problem(via, lim, continuity=continuity, search=SearchOptions(enabled=search), refine=refine, **kw)
+
+
+def _check_bounds_below_plans(seed: int, continuity: str, moving: bool, refine: bool) -> None:
+    made = []
+    for search in (True, False):
+        try:
+            made.append(_mixed_problem(np.random.default_rng(seed), continuity, search, moving=moving))
+        except PlannerError:
+            return  # a boundary state refused (beyond a limit): nothing to bound
+    if refine and refine_pkg.available():
+        made.append(_mixed_problem(np.random.default_rng(seed), continuity, True, refine=True, moving=moving))
+    stop = _stop_plan_time(made[0])
+    for prob in made:
+        try:
+            p = plan_verified(prob)
+        except PlannerError:
+            continue
+        sync = p.lower_bound_synchronised
+        assert sync is not None
+        if not prob.moving_ends:
+            assert sync >= max(p.lower_bound_per_joint) * (1 - 1e-12)
+        assert p.lower_bound >= max(sync, max(p.lower_bound_per_joint))
+        assert sync <= p.total_time * (1 + 1e-12), (seed, sync, p.total_time)
+        assert sync <= stop * (1 + 1e-9), (seed, sync, stop)
+
+
+@pytest.mark.parametrize("seed", range(16))
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+@pytest.mark.parametrize("moving", [False, True])
+def test_the_bound_is_below_every_verified_plan_with_moving_ends_tiny_and_still_joints(seed, continuity, moving):
+    _check_bounds_below_plans(7000 + seed, continuity, moving, refine=seed % 4 == 0)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(1500))
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+@pytest.mark.parametrize("moving", [False, True])
+def test_many_random_bounds_are_below_every_verified_plan(seed, continuity, moving):
+    _check_bounds_below_plans(20000 + seed, continuity, moving, refine=seed % 10 == 0)
