@@ -66,6 +66,11 @@ class _Pair:
         self.src, self.idx = src, (k, j)
 
 
+def _others_max(row: np.ndarray, j: int) -> float:
+    """The largest entry of ``row`` but its j-th (0 for a single joint)."""
+    return max((x for i, x in enumerate(row.tolist()) if i != j), default=0.0)
+
+
 def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
                     extra: list[PairSet] = ()) -> PairSet:
     """Choose every (pair, joint) among ``candidates`` and their slowed copies and ``extra``
@@ -136,7 +141,7 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 tick += 1
                 judged[k, j] = tick
                 sides = [kk for kk in (k - 1, k) if 0 <= kk < n - 1]  # the stretches pair k belongs to
-                others = {kk: (np.delete(st[kk], j).max() if N > 1 else 0.0) for kk in sides}
+                others = {kk: _others_max(st[kk], j) for kk in sides}
 
                 def ends(c: _Pair, kk: int):
                     return (cur[kk][j], c) if kk < k else (c, cur[kk + 1][j])

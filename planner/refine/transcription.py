@@ -581,6 +581,11 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     check = verify(traj, problem)
     if not check.ok:
         rep.reason = "the refined plan failed the verifier: " + "; ".join(check.violations[:3])
+    elif windowed and rep.windows == 0:
+        rep.reason = (f"no window was solved: the plan had used the refinement's {REFINE_BUDGET:g} s from its start "
+                      f"before the first")
+    elif windowed and rep.windows_refined == 0:
+        rep.reason = f"none of the {rep.windows} windows refined was faster within every limit"
     elif traj.total_time >= ocqs.total_time:
         rep.reason = "the refined plan is not faster (the optimum lies off the refinement's grid)"
     else:

@@ -723,5 +723,5 @@ def test_windows_past_the_budget_keep_ocqs_pieces(monkeypatch):
     monkeypatch.setattr(refine_mod, "REFINE_BUDGET", 0.0)  # no window may start
     plain = planned(walk_problem(10, "C1", False))
     p = planned(walk_problem(10, "C1", True))
-    assert p.refine.windows == 0 and p.refine.kept == "ocqs" and p.refine.reason
+    assert p.refine.windows == 0 and p.refine.kept == "ocqs" and "no window was solved" in p.refine.reason
     assert_report_consistent(p, plain)
