@@ -38,6 +38,7 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass
 
 from .. import poly
+from ..errors import InfeasibleProblem
 from ..ocqs.pairs import PairSet
 
 METHODS = ("joint", "report")
@@ -150,19 +151,29 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     docstring). Returns the final (pairs, timing, conns, trajectory) and a
     :class:`DynamicsReport`.
     """
-    lim = _Limits(limits, pairs.dA.shape[0])
-    out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+    n = pairs.dA.shape[0]
+    lim = _Limits(limits, n)
+    failure = None
+    try:
+        out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+        rep.candidates = {"report": rep.final_time}
+    except InfeasibleProblem as exc:
+        # the report's slowed path passes a pose whose gravity (and Coulomb friction) reaches
+        # a limit; the global and the per-joint plans may still hold
+        if method == "report":
+            raise
+        failure, out, rep = exc, None, _unscaled(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
     rep.method = rep.kept = method
     if method == "report" or rep.iterations == 0:  # the report's plan, or the unscaled one (the torque held)
         rep.candidates = {method: rep.final_time}
         return out, rep
-    rep.candidates = {"report": rep.final_time}
     best, kept = out, "report"
     if not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
         f = rep.global_scale * (1 + MARGIN)
-        g = rebuild(scale_pairs(pairs, np.full(pairs.dA.shape[0], f)), lim.scaled(np.full(pairs.dA.shape[0] - 1, f)))
+        g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
         rep.candidates["global"] = g[3].total_time
-        if g[3].total_time < best[3].total_time and _holds(dyn, g[3], tau_lim, rate, joint_names):
+        if (best is None or g[3].total_time < best[3].total_time) and _holds(dyn, g[3], tau_lim, rate,
+                                                                             joint_names):
             best, kept = g, "global"
     for threshold in OWN_THRESHOLDS:
         own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, pairs.dA.shape[0]),
@@ -172,10 +183,12 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
         o, iterations, segs = own
         name = "joint" if threshold == OWN_THRESHOLDS[0] else f"joint {threshold:g}"
         rep.candidates[name] = o[3].total_time
-        if o[3].total_time < best[3].total_time:  # its torque holds at every sample (its loop's exit)
+        if best is None or o[3].total_time < best[3].total_time:  # its torque holds at every sample
             best, kept = o, "joint"
             rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
             rep.fallback_global = False
+    if best is None:
+        raise failure
     if kept == "global":
         rep.fallback_global = True
         f = rep.global_scale * (1 + MARGIN)
@@ -189,7 +202,18 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
 
 
 def _holds(dyn, traj, tau_lim, rate, joint_names) -> bool:
-    return _torque(dyn, traj, tau_lim, rate, joint_names)[3].overall <= 1.0
+    try:
+        return _torque(dyn, traj, tau_lim, rate, joint_names)[3].overall <= 1.0
+    except InfeasibleProblem:
+        return False
+
+
+def _unscaled(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits) -> DynamicsReport:
+    """The report of the unscaled plan alone (its time and its global factor)."""
+    traj = rebuild(pairs, lim.scaled(np.ones(pairs.dA.shape[0] - 1)))[3]
+    t, tau, _, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
+    return DynamicsReport(iterations=int(rs.overall > 1.0), unscaled_time=traj.total_time, global_scale=rs.overall,
+                          global_time=traj.total_time * rs.overall, final_time=traj.total_time)
 
 
 def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits):
@@ -280,7 +304,10 @@ def _joint_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim
     L = np.asarray(tau_lim, float)
     for it in range(MAX_ITERATIONS + 1):
         ps, timing, conns, traj = out
-        t, tau, c, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
+        try:
+            t, tau, c, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
+        except InfeasibleProblem:  # this path passes a pose its gravity (and friction) cannot hold
+            return None
         if rs.overall <= 1.0:
             return out, it, (_segments(pair_scale, "pair"), _segments(lim.fa, "connection"))
         if it == MAX_ITERATIONS:

@@ -49,7 +49,7 @@ def problem(info, via, vaj, continuity, mode, torque, method="joint"):
                    joint_names=list(info.joint_names), dynamics_method=method)
 
 
-def check(case):
+def check(case, assume=assume):
     info, via, vaj, continuity, mode, frac, second = case
     free = plan_verified(problem(info, via, vaj, continuity, mode, info.effort))
     assume(free.dynamics.iterations == 0)  # the robot's own limits hold, so the peaks below are the motion's
@@ -89,3 +89,17 @@ def test_random_torque_binding_problems_are_verified_and_never_slower_than_the_r
 @given(data=st.data())
 def test_random_torque_binding_problems_many(robot, data):
     check(data.draw(torque_binding(robot)))
+
+
+def test_a_per_joint_path_whose_gravity_cannot_be_held_leaves_the_other_plans():
+    # Found by the slow run: the per-joint plans passed a pose where joint 5's gravity reached
+    # its tightened limit (InfeasibleProblem); the report's and the global plans hold
+    info = get_robot("puma600")
+    via = np.array([[-2.5, -0.6584, 0.634, 2.1837, -1.7453, 1.6757], [-0.2373, -2.5, 2.3655, -1.3168, -1.4577, 0.266],
+                    [-2.5, -2.2934, 2.416, -1.4227, -0.1589, -2.0789]])
+    case = (info, via, ARMS["puma600"], "C1", "constrained", 0.377, (4, 0.891))
+
+    def must(condition):  # outside hypothesis: every assumption has to hold
+        assert condition
+
+    check(case, assume=must)
