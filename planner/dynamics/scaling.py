@@ -1,15 +1,17 @@
 """Section III.7: dynamic scaling, local to the pairs and connections that break a torque
 limit; two methods (``Problem.dynamics_method``).
 
-``"joint"`` (the default, docs/ALGORITHM.md "Dynamics (III.7)"): where a joint's torque is
-mostly its own inertia, M_jj(q) qdd_j of tau = M(q) qdd + h(q, qd) (Pinocchio's ``crba``),
-only that joint's element is slowed: its connection's acceleration (and jerk) limit is
-lowered, its velocity limit kept, or its pair time-scaled, by the factor that brings the own
-term within what the rest of the torque leaves; a connection with slack in its stretch then
-costs no time at all. Elsewhere the element is slowed for all joints as the report does.
-The plans of this rule, of the report's rule and of one global time scaling are all built
-and the fastest whose torque holds at every sample is kept, so the method is never slower
-than the report's.
+``"joint"`` (the default, docs/ALGORITHM.md "Dynamics (III.7)"): where a joint's excess is
+its own inertia, M_jj(q) qdd_j of tau = M(q) qdd + h(q, qd) (Pinocchio's ``crba``), only
+that joint's element is slowed: its connection's acceleration (and jerk) limit is lowered,
+its velocity limit kept, or its pair time-scaled, by the factor g that brings the own term
+within what the rest of the torque leaves (:func:`own_factor`; "its own" where g is at most
+a threshold times K*); a connection with slack in its stretch then costs no time at all.
+Elsewhere the report's rule is applied to the elements of the joints whose acceleration adds
+to the excess (M_jm qdd_m of its sign) and of the joint itself, not of every joint. The plans
+of this rule (one per threshold), of the report's rule and of one global time scaling are
+all built and the fastest whose torque holds at every sample is kept, so the method is
+never slower than the report's.
 
 ``"report"``: the torque along the plan is computed with Pinocchio (RNEA, eq. 52) at a
 fixed rate. Where a joint's torque exceeds its limit, the element of that joint's trajectory
