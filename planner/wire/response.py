@@ -137,7 +137,7 @@ def _clean(a) -> list:
 
 def _duration(t: float) -> TimeFromStart:
     ns = int(round(float(t) * 1e9))
-    return TimeFromStart(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    return TimeFromStart.model_construct(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def _snap_end(traj: Trajectory, T: float) -> Trajectory:
@@ -242,10 +242,13 @@ def _points(traj: Trajectory, t: np.ndarray, problem) -> tuple[list[TrajectoryPo
     tau = None
     if problem.dynamics and t.size:
         tau = problem_dynamics(problem).torques(state["position"], state["velocity"], state["acceleration"])
-    pts = [TrajectoryPoint(positions=_clean(state["position"][i]), velocities=_clean(state["velocity"][i]),
-                           accelerations=_clean(state["acceleration"][i]),
-                           effort=[] if tau is None else _clean(tau[i]), time_from_start=_duration(ti))
-           for i, ti in enumerate(t)]
+    # Built without validation (model_construct): a point per sample, every value a float
+    # checked finite once for the whole array (validating 1,400 points took 40 % of a request)
+    pos, vel, acc = (_clean(state[k]) for k in ("position", "velocity", "acceleration"))
+    eff = [[] for _ in t] if tau is None else _clean(tau)
+    pts = [TrajectoryPoint.model_construct(positions=p, velocities=v, accelerations=a, effort=e,
+                                           time_from_start=_duration(ti))
+           for p, v, a, e, ti in zip(pos, vel, acc, eff, t.tolist())]
     return pts, {"t": t, "torque": tau, **state}
 
 
@@ -267,8 +270,9 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
             field="sample_rate")
     pieces = []
     for b, c, k, fj in zip(traj.breaks, traj.coeffs, traj.kinds, f):
-        pieces.append([Piece(kind=k[p], t0=float(b[p]), t1=float(b[p + 1]), coeffs=_clean(c[p] * fj))
-                       for p in range(len(c))])
+        cs, bs = _clean(np.asarray(c) * fj), _clean(b)
+        pieces.append([Piece.model_construct(kind=str(k[p]), t0=bs[p], t1=bs[p + 1], coeffs=cs[p])
+                       for p in range(len(cs))])
     samples = jt = None
     header = Header(stamp=Stamp(**req.header.stamp.model_dump()), frame_id=req.header.frame_id)
     names = list(traj.joint_names)
