@@ -243,7 +243,27 @@ def lower_bounds(problem: Problem) -> np.ndarray:
 
 def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     """The per-joint bounds, the synchronised bound (constrained mode: every joint passes
-    via-point i at one instant; None in unconstrained mode) and the best of them."""
+    via-point i at one instant; None in unconstrained mode) and the best of them. A plan asks
+    twice for its problem's (for the refinement and for the report): the last few are kept."""
+    lim = problem.limits
+    key = tuple(np.ascontiguousarray(x, float).tobytes() if x is not None else None for x in (
+        problem.via_points, lim.velocity, lim.acceleration, lim.jerk, problem.start_velocity,
+        problem.start_acceleration, problem.end_velocity, problem.end_acceleration)) + (
+        problem.via_points.shape, problem.mode, problem.continuity, problem.moving_ends)
+    hit = _BOUNDS_SEEN.get(key)
+    if hit is None:
+        hit = _bounds(problem)
+        _BOUNDS_SEEN[key] = hit
+        while len(_BOUNDS_SEEN) > 8:
+            _BOUNDS_SEEN.pop(next(iter(_BOUNDS_SEEN)), None)
+    per_joint, sync, best = hit
+    return per_joint.copy(), sync, best
+
+
+_BOUNDS_SEEN: dict = {}
+
+
+def _bounds(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     lim = problem.limits
     jerk = lim.jerk if problem.continuity == "C2" else None
     start = end = None
@@ -359,9 +379,12 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
             p, tm, cs = compensate(cont.connections, f, p, problem.mode)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
+        def valid(traj):  # the verifier on a candidate plan, with the repeated via-points
+            return verify(replace(traj, via_times=traj.via_times[:, index]), problem).ok
+
         (pairs, timing, conns, traj), dyn_report = torque_scaling(
             dyn, lim.torque, problem.torque_rate, pairs, rebuild, problem.joint_names,
-            (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method)
+            (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method, valid)
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
     traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant

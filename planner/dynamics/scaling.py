@@ -144,15 +144,19 @@ def _torque(dyn, traj, tau_lim, rate, joint_names):
 
 
 def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuild, joint_names, limits=None,
-                   method: str = "report"):
+                   method: str = "report", valid=None):
     """Scale pairs and connections until the torque holds at every sample.
 
     ``rebuild(pairs, (V, A, J))`` returns (pairs, timing, conns, trajectory) for scaled
     pairs and the connections' limits, each (n-1, N); ``limits`` = (V, A, J) are the joints'
     own, (N,). ``method``: "report" (section III.7 as printed) or "joint" (see the module's
-    docstring). Returns the final (pairs, timing, conns, trajectory) and a
-    :class:`DynamicsReport`.
+    docstring). ``valid(trajectory)``: whether a plan passes the verifier (every limit, the
+    via-points, the continuity); method "joint" keeps a plan other than the report's only
+    if it does (the compensation with per-joint limits is not valid by construction in C2: a
+    connection's acceleration limit lowered below its ends' accelerations). Returns the final
+    (pairs, timing, conns, trajectory) and a :class:`DynamicsReport`.
     """
+    valid = valid or (lambda traj: True)
     n = pairs.dA.shape[0]
     lim = _Limits(limits, n)
     failure = None
@@ -175,7 +179,7 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
         g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
         rep.candidates["global"] = g[3].total_time
         if (best is None or g[3].total_time < best[3].total_time) and _holds(dyn, g[3], tau_lim, rate,
-                                                                             joint_names):
+                                                                             joint_names) and valid(g[3]):
             best, kept = g, "global"
     for threshold in OWN_THRESHOLDS:
         own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, pairs.dA.shape[0]),
@@ -185,7 +189,8 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
         o, iterations, segs = own
         name = "joint" if threshold == OWN_THRESHOLDS[0] else f"joint {threshold:g}"
         rep.candidates[name] = o[3].total_time
-        if best is None or o[3].total_time < best[3].total_time:  # its torque holds at every sample
+        # its torque holds at every sample (its loop's exit); the rest is the verifier's
+        if (best is None or o[3].total_time < best[3].total_time) and valid(o[3]):
             best, kept = o, "joint"
             rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
             rep.fallback_global = False

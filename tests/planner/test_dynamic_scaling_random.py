@@ -103,3 +103,17 @@ def test_a_per_joint_path_whose_gravity_cannot_be_held_leaves_the_other_plans():
         assert condition
 
     check(case, assume=must)
+
+
+def test_a_per_joint_plan_the_verifier_refuses_is_not_kept():
+    # Found by the slow run (C2, unconstrained): a per-joint plan 7.50 s long broke joint 1's
+    # velocity limit by 12 % (a connection's acceleration lowered below its ends'); the
+    # report's 8.14 s plan is kept
+    info = get_robot("ur5")
+    via = np.array([[-1.689, -0.1169, -0.0891, -2.3068, -1.689, -0.341], [-0.0177, -1.5241, -0.7882, -2.5, -1.689, -0.3929],
+                    [-1.0774, -2.495, 1.2428, -1.5915, -2.5, -1.689], [1.5802, -0.079, 0.0584, -2.5, -1.416, 2.4203]])
+
+    def must(condition):
+        assert condition
+
+    check((info, via, ARMS["ur5"], "C2", "unconstrained", 0.5, None), assume=must)
