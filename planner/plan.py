@@ -243,7 +243,27 @@ def lower_bounds(problem: Problem) -> np.ndarray:
 
 def bounds_of(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     """The per-joint bounds, the synchronised bound (constrained mode: every joint passes
-    via-point i at one instant; None in unconstrained mode) and the best of them."""
+    via-point i at one instant; None in unconstrained mode) and the best of them. A plan asks
+    twice for its problem's (for the refinement and for the report): the last few are kept."""
+    lim = problem.limits
+    key = tuple(np.ascontiguousarray(x, float).tobytes() if x is not None else None for x in (
+        problem.via_points, lim.velocity, lim.acceleration, lim.jerk, problem.start_velocity,
+        problem.start_acceleration, problem.end_velocity, problem.end_acceleration)) + (
+        problem.via_points.shape, problem.mode, problem.continuity, problem.moving_ends)
+    hit = _BOUNDS_SEEN.get(key)
+    if hit is None:
+        hit = _bounds(problem)
+        _BOUNDS_SEEN[key] = hit
+        while len(_BOUNDS_SEEN) > 8:
+            _BOUNDS_SEEN.pop(next(iter(_BOUNDS_SEEN)), None)
+    per_joint, sync, best = hit
+    return per_joint.copy(), sync, best
+
+
+_BOUNDS_SEEN: dict = {}
+
+
+def _bounds(problem: Problem) -> tuple[np.ndarray, float | None, float]:
     lim = problem.limits
     jerk = lim.jerk if problem.continuity == "C2" else None
     start = end = None

@@ -546,6 +546,15 @@ def _stretch(d, V, A, J, k):
 
 
 @njit(cache=True)
+def _stretches(d, V, A, J, rest):
+    """:func:`_stretch` of each distance, ``rest`` ends with a = 0 each."""
+    out = np.empty(len(d))
+    for i in range(len(d)):
+        out[i] = _stretch(d[i], V, A, J, int(rest[i]))
+    return out
+
+
+@njit(cache=True)
 def _brake(u, alpha, A, J):
     """(time, distance) for a velocity u >= 0 to reach 0 from the acceleration alpha (both
     along the velocity) under a >= -A and jerk >= -J: the velocity stays above the envelope
@@ -873,6 +882,9 @@ def _coupled_chain(n, K, wa, wb, m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr
     Wdef = np.zeros(N)
     Wa = np.zeros((N, K))
     Wb = np.zeros((N, K))
+    Ws = np.zeros((N, K))
+    pre = np.zeros((N, K))
+    suf = np.zeros((N, K))
     w = 0
     for b in range(1, n):
         Lf[b] = Lf[b - 1]
@@ -916,6 +928,17 @@ def _coupled_chain(n, K, wa, wb, m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr
                     i2, i3 = i, i2
                 elif i3 < 0 or Wdef[i] > Wdef[i3]:
                     i3 = i
+            # min over kp of L[a, jp, kp] + max(c, Wa[jp, kp]) for any c: with kp sorted by Wa,
+            # those with Wa <= c give c + the least L, the others the least L + Wa (suffix)
+            if a > 0:
+                for jp in range(N):
+                    order = np.argsort(Wa[jp])
+                    for q in range(K):
+                        Ws[jp, q] = Wa[jp, order[q]]
+                        pre[jp, q] = L[a, jp, order[q]] if q == 0 else min(pre[jp, q - 1], L[a, jp, order[q]])
+                    for q in range(K - 1, -1, -1):
+                        v = L[a, jp, order[q]] + Wa[jp, order[q]]
+                        suf[jp, q] = v if q == K - 1 else min(suf[jp, q + 1], v)
             for j in range(N if b < n - 1 else 1):
                 for k in range(K if b < n - 1 else 1):
                     best = -np.inf
@@ -925,26 +948,21 @@ def _coupled_chain(n, K, wa, wb, m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr
                             if i >= 0 and not (b < n - 1 and i == j) and not (a > 0 and i == jp):
                                 r = Wdef[i]
                                 break
-                        worst = np.inf
-                        for kp in range(K if a > 0 else 1):
-                            if a > 0 and b < n - 1 and jp == j:
-                                if m[j, w] >= 2:  # the two edges add up separately
-                                    t = Wa[j, kp] + Wb[j, k] - Wdef[j]
-                                else:
-                                    t = _wtime(m[j, w], mid[j, w], dF[j, w], sF[j, w], dL[j, w], sL[j, w], Dc[j, w],
-                                               slack[j], rrF[j, w], rrL[j, w], rr1[j, w], so, eo,
-                                               kvlo[j, kp], kvhi[j, kp], kalo[j, kp], kahi[j, kp], -1.0,
-                                               kvlo[j, k], kvhi[j, k], kalo[j, k], kahi[j, k], -1.0, V[j], A[j], J[j])
-                                f = max(r, t)
-                            else:
-                                f = r
-                                if a > 0:
-                                    f = max(f, Wa[jp, kp])
-                                if b < n - 1:
-                                    f = max(f, Wb[j, k])
-                            val = (L[a, jp, kp] if a > 0 else 0.0) + f
-                            if val < worst:
-                                worst = val
+                        if a > 0:
+                            # jp == j, m >= 2: the edges add up, max(r, Wa + e) = max(r - e, Wa) + e;
+                            # jp == j, m = 1: each end's box alone, max(r, Wa, Wb) (a relaxation)
+                            add = b < n - 1 and jp == j and m[j, w] >= 2
+                            shift = Wb[j, k] - Wdef[j] if add else 0.0
+                            c = r - shift if add else (max(r, Wb[j, k]) if b < n - 1 else r)
+                            q = np.searchsorted(Ws[jp], c, side="right")  # Ws[jp, :q] <= c
+                            worst = np.inf
+                            if q > 0:
+                                worst = c + pre[jp, q - 1]
+                            if q < K:
+                                worst = min(worst, suf[jp, q])
+                            worst += shift
+                        else:
+                            worst = r if b == n - 1 else max(r, Wb[j, k])
                         if worst > best:
                             best = worst
                     if b < n - 1:
@@ -1019,15 +1037,11 @@ def coupled_lower_bound(via: np.ndarray, vlim, alim, jlim=None, start=None, end=
     m = np.zeros((N, nw), np.int64)
     mid, dF, sF, dL, sL, Dc, rrF, rrL, rr1 = (np.zeros((N, nw)) for _ in range(9))
 
-    def stretch(d, j, k):  # from zero velocity to zero velocity, k ends with a = 0
-        return stretch_time_c2(d, V[j], A[j], J[j], k) if c2 else rest_to_rest_time(d, V[j], A[j])
-
     for j in range(N):
         mj, dF[j], sF[j], dL[j], sL[j], Dc[j], win, dist, rest = _window_shape(
             np.ascontiguousarray(via[:, j]), wa, wb, float(slack[j]), n, not moving, not moving)
         m[j] = mj
-        mid[j] = np.bincount(win, weights=stretch(dist, j, rest), minlength=nw)
-        rrF[j], rrL[j], rr1[j] = stretch(dF[j], j, 0), stretch(dL[j], j, 0), stretch(dF[j], j, 1)
+        mid[j] = np.bincount(win, weights=_stretches(dist, V[j], A[j], J[j], rest), minlength=nw)
     # the boundary states a verified plan can have: within the verifier's jump tolerance, and
     # 2e-9 |v| (4e-9 |a|) for the slow-down of its limit tolerance; at rest exactly rest, as
     # the per-joint bounds take it

@@ -407,3 +407,13 @@ def test_the_bound_is_below_every_verified_plan_with_moving_ends_tiny_and_still_
 @pytest.mark.parametrize("moving", [False, True])
 def test_many_random_bounds_are_below_every_verified_plan(seed, continuity, moving):
     _check_bounds_below_plans(20000 + seed, continuity, moving, refine=seed % 10 == 0)
+
+
+def test_a_problem_asked_twice_gets_the_same_bounds_in_its_own_array():
+    from planner.plan import bounds_of
+
+    prob = puma_problem()
+    first, again = bounds_of(prob), bounds_of(prob)
+    assert first[1:] == again[1:] and first[0] is not again[0]
+    np.testing.assert_array_equal(first[0], again[0])
+    assert bounds_of(puma_problem(continuity="C2"))[1] > first[1]  # another problem, its own bound
