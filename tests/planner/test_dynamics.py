@@ -215,3 +215,17 @@ def test_check_holdable_gives_one_gravity_torque_per_joint_of_the_ur5():
     model = load_model("ur5")
     c = check_holdable(model, model.createData(), np.zeros((1, model.nq)), info.effort, info.joint_names)
     assert c.shape == (1, info.n_joints)
+
+
+def test_own_factor_brings_the_own_inertia_term_within_what_the_rest_leaves():
+    from planner.dynamics.scaling import own_factor
+
+    # tau = own + rest = 3 + 0.5 against 2 N m: own / g^2 <= 1.5, g^2 = 2; negative side alike
+    g = own_factor(np.array([1.5, 1.5]), np.array([2.0, -2.0]), np.array([3.5, -3.5]), np.array([2.0, 2.0]))
+    np.testing.assert_allclose(g, np.sqrt(2.0))
+    assert 3.0 / g[0] ** 2 + 0.5 == pytest.approx(2.0)
+    # no own term of the excess's sign, or a rest beyond the limit: no factor
+    g = own_factor(np.array([1.0, 1.0]), np.array([-1.0, 0.5]), np.array([2.5, 2.6]), np.array([2.0, 2.0]))
+    assert np.isinf(g).all()
+    # within the limit already: 1
+    assert own_factor(np.array([1.0]), np.array([1.0]), np.array([1.5]), np.array([2.0]))[0] == 1.0
