@@ -173,27 +173,28 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     if method == "report" or rep.iterations == 0:  # the report's plan, or the unscaled one (the torque held)
         rep.candidates = {method: rep.final_time}
         return out, rep
-    best, kept = out, "report"
+    # (time, name, plan, rounds, scaled segments): the report's, the global, the per-joint ones
+    found = [] if out is None else [(out[3].total_time, "report", out, None, None)]
     if not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
         f = rep.global_scale * (1 + MARGIN)
         g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
         rep.candidates["global"] = g[3].total_time
-        if (best is None or g[3].total_time < best[3].total_time) and _holds(dyn, g[3], tau_lim, rate,
-                                                                             joint_names) and valid(g[3]):
-            best, kept = g, "global"
+        if _holds(dyn, g[3], tau_lim, rate, joint_names):
+            found.append((g[3].total_time, "global", g, None, None))
     for threshold in OWN_THRESHOLDS:
-        own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, pairs.dA.shape[0]),
-                             threshold)
-        if own is None:
-            continue
-        o, iterations, segs = own
-        name = "joint" if threshold == OWN_THRESHOLDS[0] else f"joint {threshold:g}"
-        rep.candidates[name] = o[3].total_time
-        # its torque holds at every sample (its loop's exit); the rest is the verifier's
-        if (best is None or o[3].total_time < best[3].total_time) and valid(o[3]):
-            best, kept = o, "joint"
-            rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
-            rep.fallback_global = False
+        own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, n), threshold)
+        if own is not None:  # its torque holds at every sample (its loop's exit)
+            o, iterations, segs = own
+            rep.candidates["joint" if threshold == OWN_THRESHOLDS[0] else f"joint {threshold:g}"] = o[3].total_time
+            found.append((o[3].total_time, "joint", o, iterations, segs))
+    best = kept = None
+    for _, name, plan, iterations, segs in sorted(found, key=lambda c: c[0]):
+        if name == "report" or valid(plan[3]):  # the fastest the verifier passes (the report's: as printed)
+            best, kept = plan, name
+            if name == "joint":
+                rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
+                rep.fallback_global = False
+            break
     if best is None:
         raise failure
     if kept == "global":
