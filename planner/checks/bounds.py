@@ -987,7 +987,7 @@ def _default_grid(n: int, c2: bool) -> tuple[int, int]:
     """(velocity, acceleration) intervals per joint: fine for short programs, coarse for long
     ones, so that the bound stays a small part of the plan's compute (any grid is valid)."""
     if n <= 10:
-        return (24, 4) if c2 else (24, 1)
+        return (24, 2) if c2 else (24, 1)
     if n <= 24:
         return (12, 2) if c2 else (16, 1)
     return (8, 1) if n <= 64 else (4, 1)

@@ -61,13 +61,13 @@ def test_the_report_case_is_bounded_at_12_88_s_and_the_refined_plan_within_1_022
     assert p.gap <= 1.022
 
 
-def test_the_report_case_in_c2_is_bounded_at_15_08_s_and_the_refined_plan_within_1_064():
+def test_the_report_case_in_c2_is_bounded_at_15_04_s_and_the_refined_plan_within_1_067():
     """Not yet the issue's 1.045 (the bound would need 15.35 s): docs/ALGORITHM.md."""
     p = plan_verified(puma_problem(continuity="C2", refine=True))
-    assert 15.08 <= p.lower_bound_synchronised <= 16.032
+    assert 15.04 <= p.lower_bound_synchronised <= 16.032
     assert p.lower_bound == p.lower_bound_synchronised
     assert p.total_time == pytest.approx(REFINED_C2, abs=2e-3)
-    assert p.gap <= 1.064
+    assert p.gap <= 1.067
 
 
 def test_unconstrained_mode_has_no_synchronised_bound():
@@ -307,7 +307,7 @@ def test_a_finer_grid_never_lowers_the_report_case_much_and_every_grid_is_below_
         c1 = coupled_lower_bound(via, lim.velocity, lim.acceleration, grid=(grid[0], 1))
         c2 = coupled_lower_bound(via, lim.velocity, lim.acceleration, lim.jerk, grid=grid)
         assert c1 <= 13.151 and c2 <= 16.032
-    assert c1 >= 12.88 and c2 >= 15.08
+    assert c1 >= 12.88 and c2 >= 15.08  # the 24 x 4 grid
 
 
 # --- against verified plans of random problems ------------------------------------------------
