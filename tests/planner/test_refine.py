@@ -92,7 +92,8 @@ def assert_report_consistent(p, plain):
         assert r.refined_time == p.total_time < plain.total_time
         assert r.gain == pytest.approx(r.ocqs_time - p.total_time, abs=1e-12)
         assert r.gain > 0
-        assert "refined" in kinds and kinds <= {"refined", "dwell"}
+        # windows that were not faster keep OCQS's pieces
+        assert "refined" in kinds and (r.windows > 0 or kinds <= {"refined", "dwell"})
         # a solve happened; its status may be a failure's (IPOPT stopped early): the answer,
         # made exact and verified, is kept on its merits
         assert r.solver_status and r.iterations > 0
@@ -725,3 +726,17 @@ def test_windows_past_the_budget_keep_ocqs_pieces(monkeypatch):
     p = planned(walk_problem(10, "C1", True))
     assert p.refine.windows == 0 and p.refine.kept == "ocqs" and "no window was solved" in p.refine.reason
     assert_report_consistent(p, plain)
+
+
+@needs_casadi
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(60))
+def test_many_windowed_refinements_are_verified_and_never_slower(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    window = int(rng.integers(2, 6))
+    monkeypatch.setattr(refine_mod, "WINDOW", window)
+    n, continuity = int(rng.integers(window + 2, 25)), ("C1", "C2")[seed % 2]
+    plain = planned(walk_problem(n, continuity, False, seed=seed))
+    p = planned(walk_problem(n, continuity, True, seed=seed))
+    assert_report_consistent(p, plain)
+    assert p.refine.windows > 0
