@@ -280,7 +280,12 @@ def _bounds(problem: Problem) -> tuple[np.ndarray, float | None, float]:
         per_joint = lower_bounds(problem)
     sync = None
     if problem.mode == "constrained":
-        sync = synchronised_lower_bound(problem.via_points, lim.velocity, lim.acceleration, jlim=jerk,
+        # on the via-points with repeats merged: every plan of the problem is one of the merged
+        # problem (it passes a repeat where it passes its predecessor or later), so that bound is
+        # valid here too; the windows' junctions assume a stretch between distinct rows (found by
+        # hypothesis: a repeated via-point bounded 3.93 s against a verified 3.59 s plan)
+        via = _merge_repeated(problem.via_points)[0]
+        sync = synchronised_lower_bound(via, lim.velocity, lim.acceleration, jlim=jerk,
                                         start=start, end=end, excursion=excursion(problem) if start else None)
     return per_joint, sync, max(float(per_joint.max()), sync or 0.0)
 

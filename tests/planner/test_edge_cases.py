@@ -145,7 +145,7 @@ def test_lower_bound_of_puma_case_is_set_by_joint4(puma_plans):
     assert int(np.argmax(p.lower_bound_per_joint)) == 3
     assert max(p.lower_bound_per_joint) == pytest.approx(11.253, abs=5e-4)
     # constrained: the synchronised bound is better (the joints share their via instants)
-    assert p.lower_bound == p.lower_bound_synchronised == pytest.approx(12.592, abs=5e-4)
+    assert p.lower_bound == p.lower_bound_synchronised == pytest.approx(12.885, abs=5e-4)
 
 
 def test_lower_bound_merges_plateaus_and_ignores_monotone_interior_via_points():

@@ -417,3 +417,23 @@ def test_a_problem_asked_twice_gets_the_same_bounds_in_its_own_array():
     assert first[1:] == again[1:] and first[0] is not again[0]
     np.testing.assert_array_equal(first[0], again[0])
     assert bounds_of(puma_problem(continuity="C2"))[1] > first[1]  # another problem, its own bound
+
+
+def test_a_repeated_via_point_keeps_the_bound_below_the_plan():
+    # found by hypothesis (tests/planner/test_moving_ends.py): with via-points 1 and 2 equal
+    # the bound said 3.93 s of a problem planned and verified in 3.59 s; the bound is taken on
+    # the via-points with the repeat merged, as the planner plans them
+    from planner.wire import PlanRequest, plan_request
+    from tests.helpers.responses import assert_response_verified
+
+    body = {"robot": None, "via_points": [[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0, 1.0]],
+            "sample_rate": 0, "limits": {"velocity": [1.0, 2.0, 0.5], "acceleration": [2.0, 1.0, 3.0],
+                                         "jerk": [10.0, 5.0, 20.0],
+                                         "position": {"lower": [-3.0] * 3, "upper": [3.0] * 3}}}
+    for continuity in ("C1", "C2"):
+        resp = plan_request(PlanRequest.model_validate({**body, "continuity": continuity}))
+        assert_response_verified(resp.model_dump(mode="json"), {**body, "continuity": continuity})
+        merged = plan_request(PlanRequest.model_validate({**body, "continuity": continuity,
+                                                          "via_points": [body["via_points"][i] for i in (0, 1, 3)]}))
+        assert resp.report.lower_bound <= resp.total_time
+        assert resp.report.lower_bound_synchronised == merged.report.lower_bound_synchronised
