@@ -24,6 +24,7 @@ import httpx
 import numpy as np
 import pytest
 
+import server.main as server_main
 from planner.robots import get_robot, puma_dh
 from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
 from server import Settings
@@ -354,6 +355,9 @@ def gated_planning(monkeypatch):
         return real_plan(problem)
 
     monkeypatch.setattr(planning, "plan", gated)
+    # the threads' warm-up plans through the same function: kept out of the gate (it held a
+    # plan of its own there for 30 s, and the full-queue test saw no plan running for 60 s)
+    monkeypatch.setattr(server_main, "warm_up", lambda: None)
     yield gate
     gate.set()
 
