@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from .. import poly
 from ..errors import InfeasibleProblem
 from ..poly import position_range_scalar
 from ..tolerances import bounds_tolerance
@@ -95,6 +96,30 @@ def out_of_bounds(conns: ConnectionTable, lower, upper, tol=None) -> list[tuple[
     if tol is None:
         tol = bounds_tolerance(None, lower, upper)
     bad = (lo < lower - tol) | (hi > upper + tol)
+    return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
+
+
+# A connection whose |v| or |a| passes its limit by more than this (relative) is not kept: the
+# verifier allows 1e-9 (LIMIT_RTOL) for rounding, and the planner keeps what it passes.
+LIMIT_KEEP = 5e-10
+
+
+def over_limits(conns: ConnectionTable, vlim, alim) -> list[tuple[int, int]]:
+    """(stretch, joint) of every connection whose exact |v| or |a| passes its limit by more
+    than LIMIT_KEEP (a C2 connection's end correction can: 6e-9 V on a coast at V between
+    states at +V and -V, found by the bounds' slow run). ``vlim``, ``alim``: (N,) or (n-1, N)."""
+    n1, N, P = conns.durations.shape
+    mask = np.arange(P)[None, None, :] < conns.count[..., None]
+    kj = np.argwhere(mask)[:, :2]
+    c, d = conns.coeffs[mask], conns.durations[mask]
+    bad = np.zeros((n1, N), bool)
+    for order, L in ((1, vlim), (2, alim)):
+        if len(d) == 0:
+            break
+        lim = np.broadcast_to(np.asarray(L, float), (n1, N))[kj[:, 0], kj[:, 1]]
+        lo, hi = poly.range_of(c, 0.0, d, order)
+        over = np.maximum(np.abs(lo), np.abs(hi)) > lim * (1.0 + LIMIT_KEEP)
+        bad[kj[over, 0], kj[over, 1]] = True
     return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
 
 

@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..connections import Order
-from ..connections.table import ConnectionTable, NoConnection, Timing, out_of_bounds
+from ..connections.table import ConnectionTable, NoConnection, Timing, out_of_bounds, over_limits
 from ..errors import InfeasibleProblem
 from .pairs import PairSet
 from .search import Fitter
@@ -54,6 +54,10 @@ def compensate(order: Order, fitter: Fitter, pairs: PairSet, mode: str,
             timing = None
             continue
         bad = out_of_bounds(conns, fitter.lower, fitter.upper, fitter.bounds_tol)
+        # a connection past V or A (a C2 end correction's few 1e-9) turns its end pairs into
+        # stops like one past a bound; between two stops it is a rest-to-rest move, within them
+        bad += [kj for kj in over_limits(conns, V, A) if kj not in bad
+                and not (pairs.stop[kj[0], kj[1]] and pairs.stop[kj[0] + 1, kj[1]])]
         if not bad:
             return pairs, timing, conns
         if all(pairs.stop[k, j] and pairs.stop[k + 1, j] for k, j in bad):

@@ -416,14 +416,11 @@ def test_many_random_bounds_are_below_every_verified_plan(seed, continuity, movi
     pytest.xfail(OPEN_C2_EXCESS[case])
 
 
-# Open planner bugs found by this run (not the bound's): the C2 end correction of a connection
-# between states at the velocity limit (+V to -V) carries |v| 6e-9 V past V inside it, and one
-# |a| 1.1e-9 A past A; the verifier refuses those plans.
-OPEN_C2_EXCESS = {
-    (20075, "C2", False): "a C2 connection's end correction passes A by 1.1e-9 A",
-    (20378, "C2", False): "a C2 connection from +V to -V passes V by 6e-9 V after its end correction",
-    (20378, "C2", True): "a C2 connection from +V to -V passes V by 6e-9 V after its end correction",
-}
+# Open planner bugs found by this run (not the bound's), pinned strictly until fixed. Found and
+# fixed: seeds 20075 and 20378 in C2, a connection's end correction 6e-9 V past V between
+# states at +V and -V (and 1.1e-9 A past A): such a connection now turns its end pairs into
+# stops (planner.ocqs.compensation); they are the first cases of the run below.
+OPEN_C2_EXCESS: dict = {}
 
 
 def test_a_problem_asked_twice_gets_the_same_bounds_in_its_own_array():
@@ -454,3 +451,9 @@ def test_a_repeated_via_point_keeps_the_bound_below_the_plan():
                                                           "via_points": [body["via_points"][i] for i in (0, 1, 3)]}))
         assert resp.report.lower_bound <= resp.total_time
         assert resp.report.lower_bound_synchronised == merged.report.lower_bound_synchronised
+
+
+@pytest.mark.parametrize("case", [(20075, "C2", False), (20378, "C2", False), (20378, "C2", True)])
+def test_the_c2_plans_once_past_a_limit_are_verified_and_above_the_bound(case):
+    seed, continuity, moving = case
+    _check_bounds_below_plans(seed, continuity, moving, refine=False)
