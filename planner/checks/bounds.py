@@ -328,6 +328,32 @@ def _edge(d, V, A):
     return np.sqrt(2.0 * d / A) if d <= V * V / (2.0 * A) else d / V + V / (2.0 * A)
 
 
+@njit(cache=True, inline="always")
+def _turns(x, a, b, slack, e):
+    """The turning values of x[a..b] (plateaus merged, a reversal counted when the path comes
+    back by more than ``slack``): e[0] = x[a], e[1..m] the reversals; returns m, the sign of
+    the last run (0: x holds still) and its extreme so far."""
+    m = 0
+    e[0] = x[a]
+    ext = x[a]
+    sgn = 0.0
+    for i in range(a + 1, b + 1):
+        v = x[i]
+        if v == x[i - 1]:
+            continue
+        if sgn == 0.0:
+            sgn = 1.0 if v > x[a] else -1.0
+            ext = v
+        elif (v - ext) * sgn > 0.0:
+            ext = v
+        elif (ext - v) * sgn > slack:
+            m += 1
+            e[m] = ext
+            sgn = -sgn
+            ext = v
+    return m, sgn, ext
+
+
 @njit(cache=True)
 def _window_stretches(x, wa, wb, slack, n):
     """The stretches of every window (a, b) of one joint's values: (window, distance, kind,
@@ -344,24 +370,7 @@ def _window_stretches(x, wa, wb, slack, n):
     c = 0
     for w in range(len(wa)):
         a, b = wa[w], wb[w]
-        m = 0
-        e[0] = x[a]
-        ext = x[a]
-        sgn = 0.0
-        for i in range(a + 1, b + 1):
-            v = x[i]
-            if v == x[i - 1]:
-                continue
-            if sgn == 0.0:
-                sgn = 1.0 if v > x[a] else -1.0
-                ext = v
-            elif (v - ext) * sgn > 0.0:
-                ext = v
-            elif (ext - v) * sgn > slack:
-                m += 1
-                e[m] = ext
-                sgn = -sgn
-                ext = v
+        m, sgn, ext = _turns(x, a, b, slack, e)
         if sgn == 0.0:
             continue
         m += 1
@@ -786,24 +795,7 @@ def _window_shape(x, wa, wb, slack, n, closed_start, closed_end):
     c = 0
     for w in range(nw):
         a, b = wa[w], wb[w]
-        m = 0
-        e[0] = x[a]
-        ext = x[a]
-        sgn = 0.0
-        for i in range(a + 1, b + 1):
-            v = x[i]
-            if v == x[i - 1]:
-                continue
-            if sgn == 0.0:
-                sgn = 1.0 if v > x[a] else -1.0
-                ext = v
-            elif (v - ext) * sgn > 0.0:
-                ext = v
-            elif (ext - v) * sgn > slack:
-                m += 1
-                e[m] = ext
-                sgn = -sgn
-                ext = v
+        m, sgn, ext = _turns(x, a, b, slack, e)
         m += 1
         e[m] = ext if (sgn != 0.0 and abs(x[b] - ext) <= slack) else x[b]
         m_[w] = m
