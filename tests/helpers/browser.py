@@ -8,6 +8,7 @@ two screenshots of that crop, apart in time, that differ.
 
 from __future__ import annotations
 
+import asyncio
 import io
 import os
 import socket
@@ -188,3 +189,16 @@ async def app_with_client(**settings):
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(transport=transport, base_url="http://testserver", timeout=120) as client:
             yield app, client
+
+
+async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
+    # bounded: 60 s (a loaded machine can take seconds to bring a request to the queue; the
+    # wait ends as soon as /health says so)
+    deadline = time.monotonic() + 60.0
+    while True:
+        h = (await c.get("/health")).json()
+        if all(h[k] == v for k, v in want.items()):
+            return h
+        if time.monotonic() > deadline:
+            raise AssertionError(f"/health never reported {want}: {h}")
+        await asyncio.sleep(0.01)

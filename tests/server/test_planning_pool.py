@@ -16,7 +16,6 @@ import math
 import os
 import re
 import signal
-import time
 
 import httpx
 import numpy as np
@@ -24,7 +23,7 @@ import pytest
 
 from planner.robots import get_robot
 from planner.wire import PUMA_EXAMPLE
-from tests.helpers.browser import app_with_client
+from tests.helpers.browser import app_with_client, wait_for_health
 from tests.helpers.responses import assert_response_verified
 from tests.helpers.urdf import THREE_JOINT_LIMITS, THREE_JOINT_URDF, three_joint_request
 
@@ -59,17 +58,6 @@ def without_run_details(body: bytes) -> bytes:
     """A response's bytes without what differs from one run to the next: its id, its compute time."""
     return re.sub(rb'"compute_ms":[-+0-9.eE]+', b'"compute_ms":0',
                   re.sub(rb'"id":"[0-9a-f]{32}"', b'"id":""', body))
-
-
-async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
-    deadline = time.monotonic() + 60.0  # bounded; ends as soon as /health says so
-    while True:
-        h = (await c.get("/health")).json()
-        if all(h[k] == v for k, v in want.items()):
-            return h
-        if time.monotonic() > deadline:
-            raise AssertionError(f"/health never reported {want}: {h}")
-        await asyncio.sleep(0.01)
 
 
 async def plan_ok(c: httpx.AsyncClient, body: dict) -> dict:

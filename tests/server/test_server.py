@@ -29,7 +29,7 @@ from planner.robots import get_robot, puma_dh
 from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request
 from server import Settings
 from server.services import planning
-from tests.helpers.browser import app_with_client, running_service
+from tests.helpers.browser import app_with_client, running_service, wait_for_health
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -360,19 +360,6 @@ def gated_planning(monkeypatch):
     monkeypatch.setattr(server_main, "warm_up", lambda: None)
     yield gate
     gate.set()
-
-
-async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
-    # bounded: 60 s (a loaded machine can take seconds to bring a request to the queue; the
-    # wait ends as soon as /health says so)
-    deadline = time.monotonic() + 60.0
-    while True:
-        h = (await c.get("/health")).json()
-        if all(h[k] == v for k, v in want.items()):
-            return h
-        if time.monotonic() > deadline:
-            raise AssertionError(f"/health never reported {want}: {h}")
-        await asyncio.sleep(0.01)
 
 
 @pytest.mark.anyio
