@@ -538,12 +538,14 @@ def unconstrained(pairs: PairSet, vlim, alim) -> Timing:
     return Timing(conn, via, dwell, T, own)
 
 
-def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
-    """The timing of every stretch (III.4) in ``mode``; ``jlim`` is unused (C1 connections have no jerk)."""
+def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None = None) -> Timing:
+    """The timing of every stretch (III.4) in ``mode``; ``jlim`` is unused (C1 connections have
+    no jerk), and so is ``memo`` (the compiled kernels recompute every stretch faster than a
+    lookup would save)."""
     return constrained(pairs, vlim, alim) if mode == "constrained" else unconstrained(pairs, vlim, alim)
 
 
-def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim=None) -> ConnectionTable:
+def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim=None, memo: dict | None = None) -> ConnectionTable:
     """The connection profiles (:func:`planner.connections.c1.profile` for every connection,
     in a compiled kernel; the rare ones that need profile's root-finding fallback are
     computed by profile itself); limits (N,) or per connection (n-1, N)."""

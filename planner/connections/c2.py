@@ -12,6 +12,7 @@ are up to seven phases of constant jerk, i.e. cubic pieces.
 from __future__ import annotations
 
 import atexit
+import math
 import threading
 from typing import TYPE_CHECKING, NamedTuple
 
@@ -50,14 +51,17 @@ class _Solver:
     def __init__(self):
         self.otg = Ruckig(1)
         self.inp = InputParameter(1)
+        self.traj = Trajectory(1)  # overwritten by every calculation; what is kept is copied out
 
     def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None, full: bool = True) -> Profile | float:
         """Ruckig's profile (``full``) or only its duration (no arrays built: what the
         minimum durations and the synchronisation ask for, the same solve)."""
         # Ruckig rejects a state on its limit by a rounding error; pull such states inside
         # by 1e-12 relative (far below the verifier's continuity tolerance).
-        va, vb = (min(max(x, -V * _IN), V * _IN) for x in (va, vb))
-        aa, ab = (min(max(x, -A * _IN), A * _IN) for x in (aa, ab))
+        va, vb, aa, ab = float(va), float(vb), float(aa), float(ab)
+        vi, ai = V * _IN, A * _IN
+        va, vb = min(max(va, -vi), vi), min(max(vb, -vi), vi)
+        aa, ab = min(max(aa, -ai), ai), min(max(ab, -ai), ai)
         # Ruckig's precision is absolute (about 1e-8 in position): solve from the origin,
         # and a small move scaled up to a unit one. Scaling every position, velocity,
         # acceleration, jerk and limit by the same s leaves the durations as they are.
@@ -72,7 +76,10 @@ class _Solver:
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
         # and jerks by sigma^3 in that frame, and the profile maps back exactly.
         est = max(_estimate(d, va, vb, aa, ab, V, A, J), T or 0.0)
-        sigma = max(1.0, est / LONG)
+        # A short connection is solved in a time frame where it lasts about one unit: of the
+        # connections of a 1000-via-point walk estimated at 1e-4 to 1e-3 s, Ruckig failed a
+        # third in the caller's frame (and solved every one in that frame on the retry below).
+        sigma = est if 0.0 < est < SHORT else max(1.0, est / LONG)
         for _ in range(4):
             try:
                 return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full)
@@ -82,7 +89,7 @@ class _Solver:
                 # Ruckig's synchronisation step fails now and then at a fixed duration far
                 # above the shortest (a rest-to-rest move of 1e-4 in 0.0235 s under J = 1e5):
                 # the same problem in time frames where it lasts about one unit is solved.
-                for frame in (est, 10.0 * est, 0.1 * est):
+                for frame in (f for f in (est, 10.0 * est, 0.1 * est) if f != sigma):
                     try:
                         return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame, full)
                     except (_Numerical, _TooLong):
@@ -98,7 +105,7 @@ class _Solver:
         inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
         inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
         inp.minimum_duration = None if T is None else float(T) / sigma
-        traj = Trajectory(1)
+        traj = self.traj
         try:
             r = self.otg.calculate(inp, traj)
         except RuckigError as exc:
@@ -134,6 +141,7 @@ class _Numerical(Exception):
 
 
 LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
+SHORT = 1e-2  # s: profiles estimated shorter than this are solved in a frame where they last about 1 s
 
 
 def _excursion(v, a, A, J) -> float:
@@ -147,7 +155,7 @@ def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
     and jerk limits alone need for the distance, plus what the end states cost. (A cruise
     term such as 2 V / A would be wrong by orders when V is never reached: a 3e-11 move under
     V / A = 1e6 was put in a frame a million times too slow, and Ruckig failed there.)"""
-    return (max(d / V, 2.0 * np.sqrt(d / A), 2.0 * np.cbrt(d / (2.0 * J)))
+    return (max(d / V, 2.0 * math.sqrt(d / A), 2.0 * (d / (2.0 * J)) ** (1.0 / 3.0))
             + (abs(va) + abs(vb)) / A + (abs(aa) + abs(ab)) / J)
 
 
@@ -388,21 +396,34 @@ def _duration(T, ends, V, A, J) -> float:
     return duration(T, *ends, V, A, J)
 
 
-def _tagged(f, k, j, *args):
-    """f(*args), with the (connection, joint) recorded on a NoConnection."""
+def _tagged(f, k, j, *args, memo: dict | None = None):
+    """f(*args), with the (connection, joint) recorded on a NoConnection; with ``memo``,
+    computed once per arguments (the compensation's rounds after a change of pairs ask again
+    for every connection whose ends did not change)."""
+    key = None
+    if memo is not None:
+        key = (f, *args)
+        got = memo.get(key)
+        if got is not None:
+            return got
     try:
-        return f(*args)
+        got = f(*args)
     except NoConnection as exc:
         exc.where = (k, j)
         raise
+    if key is not None:
+        memo[key] = got
+    return got
 
 
-def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
+def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None = None) -> Timing:
+    """The timing of every stretch (III.4) in ``mode``; ``memo`` (a dict kept by the caller
+    across calls for one set of limits) holds the connections' durations already found."""
     n, N = pairs.dA.shape
     V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
     ends = _Ends(pairs)
     before, after = pairs.before_via(), pairs.after_via()
-    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
+    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j], memo=memo) for j in range(N)]
                      for k in range(n - 1)]).reshape(n - 1, N)
     own = pairs.duration.sum(0) + cmin.sum(0)
     if mode == "constrained":
@@ -415,7 +436,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
                 moved = False
                 for j in range(N):
                     want = s - fixed[j]
-                    got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
+                    got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j], memo=memo)
                     if got > want * (1 + 1e-12) + 1e-12:
                         s = fixed[j] + got
                         moved = True
@@ -456,7 +477,9 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str) -> Timing:
     return Timing(conn, via, dwell, T, own)
 
 
-def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim) -> ConnectionTable:
+def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim, memo: dict | None = None) -> ConnectionTable:
+    """Every connection's profile at the durations of ``timing``; ``memo`` as in
+    :func:`synchronise` (the profiles are not modified here, so they can be shared)."""
     n, N = pairs.dA.shape
     V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
     ends = _Ends(pairs)
@@ -465,7 +488,8 @@ def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim) -> Conne
     count = np.zeros((n - 1, N), np.int64)
     for k in range(n - 1):
         for j in range(N):
-            d, c, _ = _tagged(profile, k, j, timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j])
+            d, c, _ = _tagged(profile, k, j, timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j],
+                              memo=memo)
             m = len(d)
             durs[k, j, :m], coeffs[k, j, :m], count[k, j] = d, c, m
     return ConnectionTable(durs, coeffs, count, np.zeros((n - 1, N), bool))

@@ -42,10 +42,11 @@ def compensate(order: Order, fitter: Fitter, pairs: PairSet, mode: str,
         f = np.asarray(conn_scale, float)[:, None]
         V, A, J = V[None, :] / f, A[None, :] / f ** 2, J[None, :] / f ** 3
     timing = conns = None
+    memo: dict = {}  # what a round found for connections whose ends the next round keeps
     for _ in range(fitter.n * fitter.N + 1):
         try:
-            timing = order.synchronise(pairs, V, A, J, mode)
-            conns = order.build_connections(pairs, timing, V, A, J)
+            timing = order.synchronise(pairs, V, A, J, mode, memo)
+            conns = order.build_connections(pairs, timing, V, A, J, memo)
         except NoConnection as exc:  # the pairs at both ends stop instead
             k, j = exc.where
             if pairs.stop[k, j] and pairs.stop[k + 1, j]:

@@ -14,11 +14,13 @@ sweep gains.
 
 from __future__ import annotations
 
+import heapq
+
 import numpy as np
 
 from .. import poly
 from ..connections.c1 import min_time_scalar as c1_min_time
-from ..connections.c2 import duration, min_time
+from ..connections.c2 import duration, min_time, pair_accelerations
 from ..connections.table import NoConnection
 from .pairs import PairSet
 
@@ -56,14 +58,17 @@ class _Pair:
 
     __slots__ = ("ps", "vs", "as_", "pe", "ve", "ae", "before", "after", "src", "idx")
 
-    def __init__(self, ps: PairSet, k: int, j: int, n: int, src: int):
-        self.ps, self.vs, self.pe, self.ve = ps.p_start[k, j], ps.v_start[k, j], ps.p_end[k, j], ps.v_end[k, j]
-        self.as_ = float(poly.acceleration(ps.cA[k, j], 0.0))
-        self.ae = float(poly.acceleration(ps.cB[k, j], ps.dB[k, j]))
-        d = ps.dA[k, j] + ps.dB[k, j]
-        self.before = 0.0 if k == 0 else (d if k == n - 1 else ps.dA[k, j])
-        self.after = d if k == 0 else (0.0 if k == n - 1 else ps.dB[k, j])
+    def __init__(self, row: tuple, k: int, j: int, src: int):
+        self.ps, self.vs, self.as_, self.pe, self.ve, self.ae, self.before, self.after = (x[k][j] for x in row)
         self.src, self.idx = src, (k, j)
+
+
+def _rows(ps: PairSet) -> tuple:
+    """A PairSet's start and end states and its times before and after the via-points, as
+    nested lists of floats (n, N) each, computed at once for every pair (:class:`_Pair`)."""
+    a_start, a_end = pair_accelerations(ps)
+    return tuple(np.asarray(x, float).tolist() for x in (ps.p_start, ps.v_start, a_start, ps.p_end, ps.v_end,
+                                                          a_end, ps.before_via(), ps.after_via()))
 
 
 def _others_max(row: np.ndarray, j: int) -> float:
@@ -77,7 +82,8 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
     (PairSets, (n, N) each), beginning with ``start``."""
     n, N = start.dA.shape
     sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in SLOWDOWNS] + list(extra)
-    opts = [[[_Pair(s, k, j, n, i) for i, s in enumerate(sets)] for j in range(N)] for k in range(n)]
+    rows = [_rows(s) for s in sets]
+    opts = [[[_Pair(r, k, j, i) for i, r in enumerate(rows)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
 
     shortest: dict = {}  # Ruckig's minimum durations, once per pair of options
@@ -166,24 +172,31 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 floor = base - 1e-9 * (1 + base)
                 if mode != "unconstrained" and sum(others.values()) >= floor:
                     continue  # the other joints set both stretches: no pair of this joint can shorten them
-                # Branch and bound, the same choice as judging every candidate exactly: the
-                # candidates in the order of a lower bound of their cost (Ruckig's minimum
-                # durations, no fixed-duration solve), judged exactly until the bound of the
-                # next cannot beat the best found.
-                ranked = []
+                # Branch and bound, the same choice as judging every candidate exactly (the
+                # least cost, then the first candidate set): candidates are taken in the order
+                # of a lower bound of their cost, first without Ruckig (cost_below), then from
+                # Ruckig's minimum durations (no fixed-duration solve), and judged exactly,
+                # until no bound left can reach the best found.
+                heap = []
                 for c in opts[k][j]:
-                    if c is cur[k][j] or cost_below(c) >= floor:
-                        continue
-                    lo = cost(c, exact=False)
-                    if lo < floor:
-                        ranked.append((lo, c.src, c))
-                ranked.sort(key=lambda x: (x[0], x[1]))
+                    if c is not cur[k][j]:
+                        lo = cost_below(c)
+                        if lo < floor:
+                            heap.append((lo, 0, c.src))
+                heapq.heapify(heap)
                 best = None
-                for lo, _, c in ranked:
-                    if best is not None and lo >= best[0]:
+                while heap:
+                    lo, tier, i = heapq.heappop(heap)
+                    if best is not None and lo > best[0]:
                         break
+                    c = opts[k][j][i]
+                    if tier == 0:
+                        lo = cost(c, exact=False)
+                        if lo < floor:
+                            heapq.heappush(heap, (lo, 1, i))
+                        continue
                     v = cost(c)
-                    if np.isfinite(v) and v < floor and (best is None or v < best[0]):
+                    if np.isfinite(v) and v < floor and (best is None or (v, i) < (best[0], best[1].src)):
                         best = (v, c)
                 if best is not None:
                     c = best[1]
