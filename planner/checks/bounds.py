@@ -648,61 +648,84 @@ def _peak_at_start(d, u, beta, A, J):
 
 
 @njit(cache=True)
-def _lost(gain, alpha, A, J):
-    """The area between w = u + gain and the start's envelope u + integral of
-    min(A, alpha + J s) (capped at w): distance a rise from (u, alpha) to w loses against
-    a cruise at w, at least; increasing in gain, decreasing in alpha."""
-    if gain <= 0.0:
-        return 0.0
-    t1 = (A - alpha) / J
-    g1 = (A * A - alpha * alpha) / (2.0 * J)
-    if gain <= g1:
-        sq = np.sqrt(alpha * alpha + 2.0 * J * gain)
-        tau = 2.0 * gain / (alpha + sq) if alpha > 0.0 else (sq - alpha) / J
-        return gain * tau - 0.5 * alpha * tau * tau - J * tau ** 3 / 6.0
-    return gain * t1 - 0.5 * alpha * t1 * t1 - J * t1 ** 3 / 6.0 + (gain - g1) ** 2 / (2.0 * A)
+def _rise_env(w, u1, a1, A, J):
+    """(duration, loss) of the envelope E_w of every rise to the peak w > 0 (a = 0 there,
+    v <= w before) from a state with v <= u1 and a <= a1 (a1 <= A): the fastest rise
+    a(s) = min(A, al + J s, J (t - s)) from (min(u1, w), al), al = min(a1, sqrt(2 J g)) with
+    g = w - min(u1, w) (docs/ALGORITHM.md, "Lower bound", rise from a box). The loss is the
+    area between w and the rise, sum of non-negative phase terms (no cancellation)."""
+    us = min(u1, w)
+    g = w - us
+    al = min(a1, np.sqrt(2.0 * J * g))
+    p = np.sqrt(0.5 * (2.0 * J * g + al * al))
+    if p <= A:
+        ap, th = p, 0.0
+    else:
+        ap = A
+        th = max((g - (2.0 * A * A - al * al) / (2.0 * J)) / A, 0.0)
+    # ap - al without cancellation when al > 0: (ap^2 - al^2) / (ap + al)
+    if al > 0.0 and p <= A:
+        t1 = max(2.0 * J * g - al * al, 0.0) / (2.0 * (p + al)) / J
+    else:
+        t1 = max(ap - al, 0.0) / J
+    t3 = ap / J
+    r3 = ap * ap / (2.0 * J)  # w minus the velocity at the ramp-down's start
+    lam = ap ** 3 / (6.0 * J * J)  # the ramp-down
+    r2 = r3 + ap * th
+    lam += r3 * th + 0.5 * ap * th * th  # the hold at ap
+    lam += r2 * t1 + t1 * t1 * (2.0 * ap + al) / 6.0  # the ramp-up from al (2 ap + al > 0)
+    return t1 + th + t3, lam
 
 
 @njit(cache=True)
-def _toward_plain(d, ulo, uhi, alo, ahi, V, A, J):
-    """The interior-peak part of :func:`_toward` without the rise's loss: max(f(w), g(w)),
-    f = rise + t_R increasing in w and g = t_R(w) + max(0, d - D_R(w)) / w decreasing up to
-    the w* with D_R(w*) = d (the theorem above, one rise); its minimum over w in [ulo, V]
-    bracketed by bisection, the bracket's lower side taken (on [lo, ws] every w is below
-    wh, where g >= g(wh), or above wl, where f >= f(wl); beyond ws, f >= f(ws) and
-    g >= t_R(ws))."""
-    x = d * J * J / A ** 3  # w* in units A^2 / J, then shrunk: g decreases up to it
-    ws = (x / (2.0 * np.sqrt(2.0) / 3.0)) ** (2.0 / 3.0) if x <= 1.0 / 3.0 else \
-        4.0 * (x + 1.0 / 24.0) / (1.0 + np.sqrt(1.0 + 8.0 * (x + 1.0 / 24.0)))
-    ws = min(ws * (A * A / J) * (1.0 - 1e-9), V)
-    lo = max(ulo + max(alo, 0.0) ** 2 / (2.0 * J), 1e-300)
-    if lo >= V:
+def _peak_parts(w, u1, a1, u2, a2, A, J):
+    """(t, lam, D surely above the true one) of both sides' envelopes at the peak w."""
+    t1, l1 = _rise_env(w, u1, a1, A, J)
+    t2, l2 = _rise_env(w, u2, a2, A, J)
+    t, lam = t1 + t2, l1 + l2
+    return t, lam, w * t - lam + 1e-12 * (w * t + lam)
+
+
+@njit(cache=True)
+def _peaked(d, lo, V, u1, a1, u2, a2, A, J):
+    """A lower bound on the time of a motion covering at least d > 0 whose velocity peaks
+    at an interior instant at some w in [lo, V] (a = 0 there), from a start with v <= u1,
+    a <= a1 to an end whose reversed state has v <= u2, a <= a2: each side is below its
+    envelope (:func:`_rise_env`), so T >= h(w) = max(t(w), (d + lam(w)) / w) with t, lam
+    the sums of both sides' durations and losses; t increases with w, and (d + lam) / w
+    decreases while D = w t - lam < d, so min h >= t(wl) for any wl with D(wl) < d (D
+    taken from above, rounding allowed for), found by a bracketing secant (Illinois)."""
+    if d <= 0.0:
+        return 0.0
+    lo = max(lo, 1e-300)
+    if lo > V:
         return np.inf
-
-    def f(w):
-        return _rise_time(w - uhi, ahi, A, J) + _rise_free_scalar(w, A, J)[0]
-
-    def g(w):
-        t, D = _rise_free_scalar(w, A, J)
-        return t + max(0.0, d - D) / w
-
-    if ws <= lo:
-        return max(f(lo), g(lo))
-    tail = max(f(ws), _rise_free_scalar(ws, A, J)[0])
-    if f(lo) >= g(lo):
-        inner = f(lo)
-    elif f(ws) <= g(ws):
-        inner = g(ws)
-    else:
-        wl, wh = lo, ws
-        for _ in range(48):
+    tv, lv, dv = _peak_parts(V, u1, a1, u2, a2, A, J)
+    if dv < d:  # D(V) < d: (d + lam) / w decreases up to V
+        return (d + lv) / V
+    tl, _, dl = _peak_parts(lo, u1, a1, u2, a2, A, J)
+    if not dl < d:
+        return tl  # D(lo) >= d (or too close to tell): t(lo) is below every h
+    wl, wh, fl, fh, th = lo, V, dl - d, dv - d, tv
+    side = 0
+    for _ in range(60):
+        wm = (wl * fh - wh * fl) / (fh - fl) if fh > fl else 0.5 * (wl + wh)
+        if not (wl < wm < wh):
             wm = 0.5 * (wl + wh)
-            if f(wm) < g(wm):
-                wl = wm
-            else:
-                wh = wm
-        inner = min(f(wl), g(wh))
-    return min(inner, tail)
+        tm, _, dm = _peak_parts(wm, u1, a1, u2, a2, A, J)
+        if dm < d:
+            wl, fl, tl = wm, dm - d, tm
+            if side == -1:
+                fh *= 0.5
+            side = -1
+        else:
+            wh, fh, th = wm, dm - d, tm
+            if side == 1:
+                fl *= 0.5
+            side = 1
+        if th - tl <= 1e-13 * tl or wh - wl <= 1e-15 * wh:
+            break
+    return tl
 
 
 @njit(cache=True)
@@ -710,30 +733,16 @@ def _toward(d, ulo, uhi, alo, ahi, V, A, J):
     """C2: a lower bound on the time from a velocity in [ulo, uhi] (0 <= ulo, towards the
     end) and an acceleration in [alo, ahi] to a zero-velocity instant beyond d. With the
     peak velocity at the start (only when alpha <= 0): :func:`_peak_at_start`. Else the
-    peak w is interior (a = 0 there): the rise to it takes at least _rise_time(w - u, alpha)
-    and loses at least _lost(w - u, alpha) against w, the fall takes at least t_R(w) and
-    loses lambda_R(w) = w t_R - D_R (Lemma 1 reversed), so T >= rise + t_R(w) and
-    T >= (d + lambda_R(w) + lost) / w; rise + t_R increases with w, lambda_R and lost too,
-    so on a piece [w1, w2] of [ulo, V] the bound is at least max(rise(w1) + t_R(w1),
-    (d + lambda_R(w1) + lost(w1)) / w2); the smallest over 32 pieces is taken."""
+    peak w is interior (a = 0 there), at least ulo + max(alo, 0)^2 / 2J: the rise to it
+    stays below the envelope from the box's corner (uhi, ahi), the fall below the free
+    rise R_w reversed (Lemma 1): :func:`_peaked`."""
     if d <= 0.0:
         return 0.0
     at_start = _peak_at_start(d, uhi, -min(alo, 0.0), A, J) if (alo <= 0.0 and uhi > 0.0) else np.inf
-    lo = max(ulo + max(alo, 0.0) ** 2 / (2.0 * J), 1e-300)  # with alpha > 0 the peak is above u + alpha^2 / 2J
-    if lo >= V:
+    lo = ulo + max(alo, 0.0) ** 2 / (2.0 * J)  # with alpha > 0 the peak is above u + alpha^2 / 2J
+    if lo > V:
         return at_start
-    inner = np.inf
-    M = 32
-    w1 = lo
-    for k in range(M):
-        w2 = lo + (V - lo) * (k + 1) / M if k < M - 1 else V
-        t_r, D_r = _rise_free_scalar(w1, A, J)
-        gain = w1 - uhi
-        f = _rise_time(gain, ahi, A, J) + t_r
-        g = (d + (w1 * t_r - D_r) + _lost(gain, ahi, A, J)) / w2
-        inner = min(inner, max(f, g))
-        w1 = w2
-    return min(at_start, max(inner, _toward_plain(d, ulo, uhi, alo, ahi, V, A, J)))
+    return min(at_start, _peaked(d, lo, V, uhi, ahi, 0.0, A, A, J))
 
 
 @njit(cache=True)
@@ -769,6 +778,23 @@ def _monotone_time(Dlo, Dhi, Dt, alo, ahi, ar, blo, bhi, br, V, A):
             t = max(t, _from_rest(Dlo, Dhi, blo, bhi, V, A) - 2.0 * ar / A)
         if br >= 0.0:  # in reversed time the end is a start and the start's velocity an end's
             t = max(t, _from_rest(Dlo, Dhi, alo, ahi, V, A) - 2.0 * br / A)
+    return t
+
+
+@njit(cache=True)
+def _monotone_c2(D, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J):
+    """C2: a lower bound on the time of a window without an interior reversal covering the
+    displacement D > 0, from a velocity in [u0, u1] and an acceleration in [q0, q1] (along
+    the travel) to a velocity in [w0, w1] with, in reversed time, an acceleration in
+    [r0, r1]. Its velocity peaks somewhere: at the start (only if a <= 0 there; then
+    v <= u1 throughout and T >= D / u1), at the end likewise, or at an interior instant at
+    a w of at least both ends' u + max(a, 0)^2 / 2J, where :func:`_peaked` bounds it."""
+    lo = max(u0 + max(q0, 0.0) ** 2 / (2.0 * J), w0 + max(r0, 0.0) ** 2 / (2.0 * J))
+    t = _peaked(D, lo, V, u1, q1, w1, r1, A, J)
+    if q0 <= 0.0:
+        t = min(t, D / u1 if u1 > 0.0 else np.inf)
+    if r0 <= 0.0:
+        t = min(t, D / w1 if w1 > 0.0 else np.inf)
     return t
 
 
@@ -843,6 +869,8 @@ def _wtime(m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, so, eo,
     else:
         u0, u1, q0, q1, w0, w1, r0, r1 = -avhi, -avlo, -aahi, -aalo, -bvhi, -bvlo, balo, bahi
     t = _monotone_time(Dc - slack, Dc + slack, dF, u0, u1, ar, w0, w1, br, V, A)
+    if np.isfinite(J) and Dc - slack > 0.0:  # C2: the velocity's peak, interior or at an end
+        t = max(t, _monotone_c2(Dc - slack, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J))
     # moving away at one end: stop first, then the travel (to the other end: at rest when it
     # is a closed plan end, else free); moving towards a closed end at rest: brake
     if so and u1 <= 0.0:
@@ -979,7 +1007,7 @@ def _default_grid(n: int, c2: bool) -> tuple[int, int]:
     """(velocity, acceleration) intervals per joint: fine for short programs, coarse for long
     ones, so that the bound stays a small part of the plan's compute (any grid is valid)."""
     if n <= 10:
-        return (24, 2) if c2 else (24, 1)
+        return (24, 3) if c2 else (24, 1)
     if n <= 24:
         return (12, 2) if c2 else (16, 1)
     return (8, 1) if n <= 64 else (4, 1)
@@ -1002,7 +1030,7 @@ def coupled_lower_bound(via: np.ndarray, vlim, alim, jlim=None, start=None, end=
     instant (constrained mode), from the start state ``start`` = (velocity, acceleration),
     (N,) each, to ``end`` (None: at rest), verified within the verifier's tolerances.
     docs/ALGORITHM.md, "Lower bound", coupled windows. ``grid``: (velocity, acceleration)
-    intervals per joint (default: (12, 6) in C2, (12, 1) in C1, coarser for long programs)."""
+    intervals per joint (default: :func:`_default_grid`; any grid is valid)."""
     from .verify import JUMP_RTOL
 
     via = np.asarray(via, float)

@@ -24,9 +24,12 @@ from planner.checks.bounds import (
     _brake,
     _from_rest,
     _longest_chain,
-    _lost,
+    _monotone_c2,
     _peak_at_start,
+    _peak_parts,
+    _peaked,
     _reach,
+    _rise_env,
     _rise_time,
     _stretch,
     _to_rest,
@@ -61,13 +64,13 @@ def test_the_report_case_is_bounded_at_12_88_s_and_the_refined_plan_within_1_022
     assert p.gap <= 1.022
 
 
-def test_the_report_case_in_c2_is_bounded_at_15_04_s_and_the_refined_plan_within_1_067():
+def test_the_report_case_in_c2_is_bounded_at_15_20_s_and_the_refined_plan_within_1_056():
     """Not yet the issue's 1.045 (the bound would need 15.35 s): docs/ALGORITHM.md."""
     p = plan_verified(puma_problem(continuity="C2", refine=True))
-    assert 15.04 <= p.lower_bound_synchronised <= 16.032
+    assert 15.20 <= p.lower_bound_synchronised <= 16.032
     assert p.lower_bound == p.lower_bound_synchronised
     assert p.total_time == pytest.approx(REFINED_C2, abs=2e-3)
-    assert p.gap <= 1.067
+    assert p.gap <= 1.056
 
 
 def test_unconstrained_mode_has_no_synchronised_bound():
@@ -263,8 +266,8 @@ def test_a_monotone_window_takes_at_least_the_bound_between_any_states_of_its_bo
 
 def test_the_monotone_pieces_are_monotone_where_the_proof_says():
     """_brake rises with u and alpha, _rise_time rises with the gain and falls with alpha,
-    _lost likewise, _peak_at_start falls with u and beta, _reach falls with u: the box
-    bounds take them at the box's corners."""
+    _peak_at_start falls with u and beta, _reach falls with u: the box bounds take them at
+    the box's corners."""
     rng = np.random.default_rng(41)
     for _ in range(200):
         V, A, J = _limits(rng)
@@ -274,7 +277,6 @@ def test_the_monotone_pieces_are_monotone_where_the_proof_says():
             ([_brake(x * V, al, A, J)[0] for x in g], 1), ([_brake(x * V, al, A, J)[1] for x in g], 1),
             ([_brake(u, A * (2 * x - 1), A, J)[0] for x in g], 1), ([_brake(u, A * (2 * x - 1), A, J)[1] for x in g], 1),
             ([_rise_time(x * V, al, A, J) for x in g], 1), ([_rise_time(u, A * (2 * x - 1), A, J) for x in g], -1),
-            ([_lost(x * V, al, A, J) for x in g], 1), ([_lost(u, A * (2 * x - 1), A, J) for x in g], -1),
             ([_peak_at_start(d, 0.01 * V + x * V, 0.3 * A, A, J) for x in g], -1),
             ([_peak_at_start(d, u, x * A, A, J) for x in g], -1),
             ([_reach(d, V * (2 * x - 1), V, A) for x in g], -1),
@@ -300,6 +302,148 @@ def test_the_unimodal_pieces_take_their_minimum_where_the_proof_says():
         assert t <= min(_between(d, dh, 0.0, x, V, A) for x in grid) * (1 + 1e-12)
 
 
+# --- C2: the rise from a box and the pieces built on it (docs/ALGORITHM.md, "rise from a box") ---
+
+def _rise_profile(w, u1, a1, A, J, s):
+    """The envelope E_w of :func:`_rise_env` sampled at the times s, by integrating its
+    acceleration min(A, al + J s, J (t - s)) numerically (not its closed form)."""
+    t, _ = _rise_env(w, u1, a1, A, J)
+    us = min(u1, w)
+    al = min(a1, np.sqrt(2.0 * J * (w - us)))
+    grid = np.linspace(0.0, t, 20001)
+    acc = np.minimum(np.minimum(A, al + J * grid), J * (t - grid))
+    vel = us + np.concatenate([[0.0], np.cumsum(0.5 * (acc[1:] + acc[:-1]) * np.diff(grid))])
+    return np.interp(s, grid, vel, right=w), grid, vel
+
+
+def test_the_rise_envelope_ends_at_its_peak_and_its_loss_is_the_area_below_it():
+    rng = np.random.default_rng(61)
+    for _ in range(300):
+        V, A, J = _limits(rng)
+        w = rng.uniform(0.01, 1.0) * V
+        u1, a1 = rng.uniform(-1, 1) * V, rng.uniform(-1, 1) * A
+        t, lam = _rise_env(w, u1, a1, A, J)
+        _, grid, vel = _rise_profile(w, u1, a1, A, J, 0.0)
+        scale = max(w, abs(u1), A * A / J)
+        assert vel[-1] == pytest.approx(w, rel=1e-6, abs=1e-6 * scale)
+        area = np.sum(0.5 * ((w - vel[1:]) + (w - vel[:-1])) * np.diff(grid))
+        assert lam == pytest.approx(area, rel=1e-6, abs=1e-9 * scale * max(t, 1e-12))
+        assert lam >= 0.0 and t >= 0.0
+
+
+def test_the_rise_envelope_grows_with_the_peak_as_the_proof_says():
+    """t_E(w) does not decrease, E_w rises pointwise with w, and lam(w') - lam(w) <=
+    (w' - w) t(w'): what the minimisation over w in _peaked rests on."""
+    rng = np.random.default_rng(62)
+    for _ in range(200):
+        V, A, J = _limits(rng)
+        u1, a1 = rng.uniform(-1, 1) * V, rng.uniform(-1, 1) * A
+        ws = np.linspace(1e-3, 1.0, 200) * V
+        tl = np.array([_rise_env(w, u1, a1, A, J) for w in ws])
+        t, lam = tl[:, 0], tl[:, 1]
+        tol = 1e-12 * max(t.max(), 1e-300)
+        assert np.all(np.diff(t) >= -tol)
+        assert np.all(np.diff(lam) <= np.diff(ws) * t[1:] + 1e-12 * max(lam.max(), 1e-300))
+        k = int(rng.integers(0, 199))
+        s = np.linspace(0.0, t[k + 1], 50)
+        lo_env = _rise_profile(ws[k], u1, a1, A, J, s)[0]
+        hi_env = _rise_profile(ws[k + 1], u1, a1, A, J, s)[0]
+        assert np.all(hi_env >= lo_env - 1e-6 * max(V, abs(u1)))
+
+
+def test_peaked_is_the_minimum_over_the_peak_of_its_relaxation():
+    """_peaked against a dense grid of w of max(t(w), (d + lam(w)) / w): never above it
+    (a bound of the relaxation) and close to it (the bracket converged)."""
+    rng = np.random.default_rng(63)
+    for _ in range(300):
+        V, A, J = _limits(rng)
+        d = 10.0 ** rng.uniform(-3, 1) * max(V * V / A, V * A / J)
+        u1, a1, u2, a2 = rng.uniform(-1, 1) * V, rng.uniform(-1, 1) * A, rng.uniform(-1, 1) * V, rng.uniform(-1, 1) * A
+        lo = rng.uniform(0.0, 0.9) * V
+        b = _peaked(d, lo, V, u1, a1, u2, a2, A, J)
+        ws = np.concatenate([np.linspace(max(lo, 1e-9 * V), V, 4001)])
+        h = []
+        for w in ws:
+            t, lam, _ = _peak_parts(w, u1, a1, u2, a2, A, J)
+            h.append(max(t, (d + lam) / w))
+        assert b <= min(h) * (1 + 1e-12), (V, A, J, d, u1, a1, u2, a2, lo, b, min(h))
+        assert b >= min(h) * (1 - 2e-3), (V, A, J, d, u1, a1, u2, a2, lo, b, min(h))
+
+
+def _c2_box(rng, width):
+    c, h = rng.uniform(-1, 1), rng.uniform(0, width)
+    lo, hi = max(c - h, -1.0), min(c + h, 1.0)
+    return (c, c) if rng.uniform() < 0.15 else (lo, hi)
+
+
+def _check_monotone_c2(rng, boxes):
+    checked = 0
+    for _ in range(boxes):
+        V, A, J = 10.0 ** rng.uniform(-2, 2, 3)
+        D = 10.0 ** rng.uniform(-3, 1.5) * (V * V / A if rng.uniform() < 0.5 else 1.0)
+        (va0, va1), (aa0, aa1), (vb0, vb1), (ab0, ab1) = (_c2_box(rng, 0.3), _c2_box(rng, 1.0), _c2_box(rng, 0.3),
+                                                          _c2_box(rng, 1.0))
+        kind = rng.integers(0, 4)
+        if kind == 1:
+            va0 = va1 = aa0 = aa1 = 0.0  # the plan's start, at rest
+        if kind == 2:
+            vb0 = vb1 = ab0 = ab1 = 0.0
+        # along the travel; the end's acceleration in reversed time is -a
+        b = _monotone_c2(D, va0 * V, va1 * V, aa0 * A, aa1 * A, vb0 * V, vb1 * V, -ab1 * A, -ab0 * A, V, A, J)
+        for x in np.linspace(va0, va1, 3):
+            for p in np.linspace(aa0, aa1, 3):
+                for y in np.linspace(vb0, vb1, 3):
+                    for q in np.linspace(ab0, ab1, 3):
+                        for DD in (D, 1.2 * D):
+                            t = _ruckig(DD, x * V, p * A, y * V, q * A, V, A, J)
+                            if np.isfinite(t):
+                                checked += 1
+                                assert b <= t * (1 + 1e-9), (V, A, J, D, DD, va0, va1, aa0, aa1, vb0, vb1, ab0,
+                                                             ab1, x, p, y, q, b, t)
+    return checked
+
+
+def test_a_c2_monotone_window_is_below_the_time_optimal_profile_from_every_state_of_its_boxes():
+    """_monotone_c2 (the velocity's peak: interior, at the start or at the end) against
+    Ruckig between sampled states of random boxes, limits over four decades."""
+    assert _check_monotone_c2(np.random.default_rng(64), 120) > 5000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(20))
+def test_many_c2_monotone_windows_are_below_the_time_optimal_profiles(seed):
+    assert _check_monotone_c2(np.random.default_rng(6400 + seed), 150) > 5000
+
+
+def _check_c2_edge(rng, boxes):
+    checked = 0
+    for _ in range(boxes):
+        V, A, J = 10.0 ** rng.uniform(-2, 2, 3)
+        d = 10.0 ** rng.uniform(-3, 1.5) * (V * V / A if rng.uniform() < 0.5 else 1.0)
+        (u0, u1), (a0, a1) = _c2_box(rng, 0.3), _c2_box(rng, 1.0)
+        b = _to_zero(d, u0 * V, u1 * V, a0 * A, a1 * A, V, A, J, 0.0)
+        for x in np.linspace(u0, u1, 3) * V:
+            for p in np.linspace(a0, a1, 3) * A:
+                best = min(_ruckig(D, x, p, 0.0, ae, V, A, J) for D in d * np.array([1.0, 1.05, 1.3, 2.0])
+                           for ae in np.linspace(-A, A, 9) * (1 - 1e-9))
+                if np.isfinite(best):
+                    checked += 1
+                    assert b <= best * (1 + 1e-9), (V, A, J, d, u0, u1, a0, a1, x, p, b, best)
+    return checked
+
+
+def test_a_c2_edge_is_below_the_time_optimal_profile_from_every_state_of_its_box():
+    """_to_zero in C2 (with the interior peak's rise from the box, _peaked) against Ruckig
+    from sampled states of random boxes to rest beyond d, limits over four decades."""
+    assert _check_c2_edge(np.random.default_rng(65), 250) > 1000
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(10))
+def test_many_c2_edges_are_below_the_time_optimal_profiles(seed):
+    assert _check_c2_edge(np.random.default_rng(6500 + seed), 300) > 1200
+
+
 def test_a_finer_grid_never_lowers_the_report_case_much_and_every_grid_is_below_the_best_known():
     p = puma_problem()
     via, lim = p.via_points, p.limits
@@ -307,7 +451,7 @@ def test_a_finer_grid_never_lowers_the_report_case_much_and_every_grid_is_below_
         c1 = coupled_lower_bound(via, lim.velocity, lim.acceleration, grid=(grid[0], 1))
         c2 = coupled_lower_bound(via, lim.velocity, lim.acceleration, lim.jerk, grid=grid)
         assert c1 <= 13.151 and c2 <= 16.032
-    assert c1 >= 12.88 and c2 >= 15.08  # the 24 x 4 grid
+    assert c1 >= 12.88 and c2 >= 15.2  # the 24 x 4 grid
 
 
 # --- against verified plans of random problems ------------------------------------------------
