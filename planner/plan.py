@@ -33,7 +33,7 @@ from .ocqs.layout import ClampedSpline, knot_positions, knot_times
 from .ocqs.pairs import PairSet
 from .ocqs.scaling import scale_factor
 from .ocqs.search import Fitter, SearchStats, run_search
-from .ocqs.selection import FLYING, flying_pairs, select_pairs
+from .ocqs.selection import FLYING, SPLINE_EXTRAS, flying_pairs, select_pairs, spline_candidates
 from .problem import Problem
 from .refine import RefineReport, refine_plan
 from .tolerances import excursion
@@ -134,12 +134,36 @@ def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> 
 
 def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
     """C2: the pairs chosen again with jerk-limited connections in mind (planner.ocqs.selection)
-    among the searched ones, the first fit's, the stop pairs and flying pairs."""
+    among the searched ones, the first fit's, the stop pairs, flying pairs and the states of
+    splines along the C1 timing of the searched pairs, starting from the fastest of the
+    spline states and the stop pairs (docs/ALGORITHM.md, "C2 mode")."""
     s = problem.search
+    V, A, J = fitter.vlim, fitter.alim, fitter.jlim
     first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
-    flying = [flying_pairs(fitter.via, fitter.vlim, f) for f in FLYING]
-    return select_pairs(fitter.stops, [searched, first], fitter.vlim, fitter.alim, fitter.jlim, problem.mode,
-                        extra=flying)
+    extra = [flying_pairs(fitter.via, V, f) for f in FLYING]
+
+    def total_of(p: PairSet) -> float:
+        return c2.synchronise(p, V, A, J, problem.mode).total_time
+
+    start = fitter.stops
+    try:
+        c1_times = c1.synchronise(searched, V, A, J, problem.mode).via_times
+    except InfeasibleProblem:
+        c1_times = None
+    if c1_times is not None:
+        ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
+                     for st in (fitter.start, fitter.end))
+        splines = spline_candidates(fitter.via, c1_times, V, A, J, total_of, ends, (fitter.moving, fitter.stops))
+        if splines:
+            try:
+                stopping = total_of(start)
+            except InfeasibleProblem:
+                stopping = np.inf
+            if splines[0][0] < stopping:
+                extra.append(start)
+                start, splines = splines[0][1], splines[1:]
+            extra += [p for t, p in splines[:SPLINE_EXTRAS] if np.isfinite(t)]
+    return select_pairs(start, [searched, first], V, A, J, problem.mode, extra=extra)
 
 
 def _bound_c1(problem: Problem) -> np.ndarray:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import heapq
 
 import numpy as np
+from scipy.interpolate import CubicSpline
 
 from .. import poly
 from ..connections.c1 import min_time_scalar as c1_min_time
@@ -35,6 +36,20 @@ def _slowed(pairs: PairSet, K: float) -> PairSet:
                    pairs.vanished, pairs.stop)
 
 
+def state_pairs(via: np.ndarray, v: np.ndarray, a: np.ndarray) -> PairSet:
+    """Pairs whose both intervals vanished: joint j passes via-point k in the state
+    (v[k, j], a[k, j]) (a point, no duration). The first and last rows are taken at rest."""
+    via = np.asarray(via, float)
+    n, N = via.shape
+    v, a = np.array(v, float), np.array(a, float)
+    v[[0, -1]] = a[[0, -1]] = 0.0
+    c = np.zeros((n, N, 4))
+    c[..., 0], c[..., 1], c[..., 2] = via, v, a / 2.0
+    z = np.zeros((n, N))
+    return PairSet(c, z, c.copy(), z.copy(), via.copy(), v.copy(), via.copy(), v.copy(), via.copy(), via.copy(),
+                   np.full((n, N), 2), np.zeros((n, N), bool))
+
+
 def flying_pairs(via: np.ndarray, vlim, fraction: float) -> PairSet:
     """Pairs whose both intervals vanished, passing their via-point at fraction * V in the
     direction of motion with zero acceleration (at rest at reversals and at both ends): the
@@ -46,11 +61,63 @@ def flying_pairs(via: np.ndarray, vlim, fraction: float) -> PairSet:
         before, after = np.sign(via[1:-1] - via[:-2]), np.sign(via[2:] - via[1:-1])
         s[1:-1] = np.where(before == after, after, 0.0)
     v = fraction * np.asarray(vlim, float)[None, :] * s
-    c = np.zeros((n, N, 4))
-    c[..., 0], c[..., 1] = via, v
-    z = np.zeros((n, N))
-    return PairSet(c, z, c.copy(), z.copy(), via.copy(), v, via.copy(), v.copy(), via.copy(), via.copy(),
-                   np.full((n, N), 2), np.zeros((n, N), bool))
+    return state_pairs(via, v, np.zeros((n, N)))
+
+
+def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=None) -> PairSet | None:
+    """Pairs passing every via-point in the state of the cubic spline through the via-points
+    at ``via_times`` ((N, n): a joint's via instants), clamped at rest at both ends (or at
+    ``ends`` = (v_start, v_end), (N,) each), with the velocity within V and the acceleration
+    within A and, where it drives the velocity towards V, within what the jerk limit can
+    still turn before V (a state beyond that has no jerk-limited connection). None when the
+    instants are not increasing. See docs/ALGORITHM.md, "C2 mode": the states of a spline
+    along a plausible timing are what the pair selection starts from."""
+    via = np.asarray(via, float)
+    n, N = via.shape
+    V, A, J = (np.broadcast_to(np.asarray(x, float), (N,)) for x in (vlim, alim, jlim))
+    v, a = np.zeros((n, N)), np.zeros((n, N))
+    for j in range(N):
+        t = np.asarray(via_times[j], float)
+        if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0)):
+            return None
+        bc = ((1, 0.0), (1, 0.0)) if ends is None else ((1, float(ends[0][j])), (1, float(ends[1][j])))
+        sp = CubicSpline(t, via[:, j], bc_type=bc)
+        v[:, j], a[:, j] = sp(t, 1), sp(t, 2)
+    inside = 1.0 - 1e-3
+    v = np.clip(v, -inside * V, inside * V)
+    turn = inside * np.sqrt(2.0 * J * (V - np.abs(v)))  # a * v > 0 brings v to V unless |a| <= this
+    a = np.clip(a, -inside * A, inside * A)
+    a = np.where(a * v > 0.0, np.clip(a, -turn, turn), a)
+    return state_pairs(via, v, a)
+
+
+# Slowdowns of the C1 timing for the spline states, all of them candidates of the selection
+# (on the report's case and six random walks of 10-100 via-points, steps of 0.1 gave 1 % shorter
+# plans for twice the selection's time)
+SPLINE_SLOWDOWNS = tuple(1.0 + 0.2 * i for i in range(6))
+SPLINE_EXTRAS = len(SPLINE_SLOWDOWNS) - 1  # the spline candidates after the start that join the selection's
+
+
+def spline_candidates(via: np.ndarray, c1_via_times: np.ndarray, vlim, alim, jlim, total_of, ends=None,
+                      boundary=None) -> list[tuple[float, PairSet]]:
+    """The :func:`spline_pairs` along the C1 timing slowed by each of SPLINE_SLOWDOWNS, with
+    the synchronised total ``total_of(pairs)`` of each (inf where it has no connections),
+    fastest first. ``boundary`` = (mask, pairs): where the mask is set (a moving start or
+    end) the boundary's pairs are kept."""
+    out = []
+    for i, f in enumerate(SPLINE_SLOWDOWNS):
+        ps = spline_pairs(via, np.asarray(c1_via_times, float) * f, vlim, alim, jlim, ends)
+        if ps is None:
+            return []
+        if boundary is not None and boundary[0].any():
+            ps = ps.select(boundary[0], boundary[1])
+        try:
+            total = float(total_of(ps))
+        except NoConnection:
+            total = np.inf
+        out.append((total, i, ps))
+    out.sort(key=lambda x: (x[0], x[1]))
+    return [(t, ps) for t, _, ps in out]
 
 
 class _Pair:

@@ -49,8 +49,8 @@ needs_casadi = pytest.mark.skipif(not refine_pkg.available(), reason="the option
 # The reference optimum of a general NLP on the report's case (s), constrained mode.
 REFERENCE = {"C1": 13.151, "C2": 16.032}
 # Measured OCQS totals of the report's case without refinement (s): the refinement's start.
-OCQS_TOTAL = {("C1", "constrained"): 13.921, ("C2", "constrained"): 21.511,
-              ("C1", "unconstrained"): 11.442, ("C2", "unconstrained"): 18.337}
+OCQS_TOTAL = {("C1", "constrained"): 13.921, ("C2", "constrained"): 16.954,
+              ("C1", "unconstrained"): 11.442, ("C2", "unconstrained"): 13.890}
 # The report's torque limits (N m), PUMA 600 joints 1-6.
 PUMA_TORQUE = list(puma_dh.TABLE2_TORQUE_NM)
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -186,7 +186,7 @@ def test_puma_unconstrained_refined_between_the_bound_and_constrained(refine_pla
     if continuity == "C1":  # the joints are independent: the slowest one's bound is reached
         assert p.total_time <= p.lower_bound * (1 + 1e-4)
     else:
-        assert p.total_time < plain.total_time - 4.0  # 18.337 -> 13.610 s
+        assert p.total_time < plain.total_time - 0.2  # 13.890 -> 13.610 s
 
 
 # ---- 3. never worse ----------------------------------------------------------------------------
