@@ -71,13 +71,14 @@ def refined_plan(tau_lim, payload: bool = False) -> Plan:
 
 
 @lru_cache(maxsize=4)
-def _program(K: int, N: int, payload: bool, max_iter: int, tol: float):
+def _program(K: int, N: int, payload: bool, max_iter: int, tol: float, interior: int = 1):
     """The free-step transcription for K steps and N joints; limits, via-points and torque
     limits enter through the bounds only, so one program serves every case of a shape.
 
     x = [h (K), P (K+1, N), V (K+1, N), U (K, N)], each matrix stored row by row (node by node).
     g = [position equalities (K N), velocity equalities (K N), torque at the start of every
-    step (K N), at its end (K N), at its middle (K N)]."""
+    step (K N), at its end (K N), at ``interior`` equally spaced points inside it (K N each:
+    the middle for 1)]."""
     rnea = rnea_function(load_model(ROBOT, payload))
     h = ca.SX.sym("h", K)
     P = ca.SX.sym("p", N, K + 1)  # column i: node i
@@ -87,13 +88,13 @@ def _program(K: int, N: int, payload: bool, max_iter: int, tol: float):
     p0, v0, p1, v1 = P[:, :-1], V[:, :-1], P[:, 1:], V[:, 1:]
     eq_p = p1 - (p0 + H * v0 + H * H * U / 2)
     eq_v = v1 - (v0 + H * U)
-    s = H / 2
     many = rnea.map(K)
-    tau_start = many(p0, v0, U)
-    tau_end = many(p1, v1, U)
-    tau_mid = many(p0 + s * v0 + s * s * U / 2, v0 + s * U, U)
+    taus = [many(p0, v0, U), many(p1, v1, U)]
+    for f in np.arange(1, interior + 1) / (interior + 1):
+        s = f * H
+        taus.append(many(p0 + s * v0 + s * s * U / 2, v0 + s * U, U))
     x = ca.vertcat(h, ca.vec(P), ca.vec(V), ca.vec(U))
-    g = ca.vertcat(*(ca.vec(e) for e in (eq_p, eq_v, tau_start, tau_end, tau_mid)))
+    g = ca.vertcat(*(ca.vec(e) for e in [eq_p, eq_v, *taus]))
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
             "ipopt.tol": tol, "ipopt.constr_viol_tol": 1e-10, "ipopt.mu_strategy": "adaptive",
             "ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4}
@@ -141,8 +142,8 @@ class Reference:
     P: np.ndarray
     V: np.ndarray
     U: np.ndarray
-    torque_points: float  # largest |tau| / tau_lim at its nodes (both controls) and midpoints
-    torque_dense: float  # the same at RATE along its exact pieces (information)
+    torque_points: np.ndarray  # per joint, largest |tau| / tau_lim at its nodes (both controls) and midpoints
+    torque_dense: np.ndarray  # the same at RATE along its exact pieces (information)
     start_time: float  # s, the starting point's total (the refined plan's)
     h_min_active: int  # steps at their lower bound
 
@@ -152,19 +153,21 @@ class Reference:
 
     @property
     def torque_ok(self) -> bool:
-        return self.torque_points <= 1.0 + TORQUE_TOL
+        return bool(np.max(self.torque_points) <= 1.0 + TORQUE_TOL)
 
 
 def free_step_reference(ref: Plan, tau_lim, payload: bool = False, max_iter: int = 3000,
-                        tol: float = 1e-9) -> Reference:
-    """The free-step transcription started from the refined plan ``ref``."""
+                        tol: float = 1e-9, interior: int = 1) -> Reference:
+    """The free-step transcription started from the refined plan ``ref``; the torque at the
+    nodes (both controls) and at ``interior`` equally spaced points inside every step (1: the
+    middle, the refinement's choice)."""
     lim = ref.problem.limits
     via = np.asarray(ref.problem.via_points, float)
     t, P0, V0, vn = nodes_of(ref)
     h0 = np.diff(t)
     K, N = h0.size, P0.shape[1]
     U0 = np.diff(V0, axis=0) / h0[:, None]
-    solver = _program(K, N, payload, max_iter, tol)
+    solver = _program(K, N, payload, max_iter, tol, interior)
     inf = np.inf
     # bounds of x
     h_lo, h_hi = H_MIN * h0, np.full(K, inf)
@@ -180,7 +183,7 @@ def free_step_reference(ref: Plan, tau_lim, payload: bool = False, max_iter: int
     # the start: the refined plan's nodes; the controls from its velocities (exact for its pieces)
     x0 = np.clip(_pack(h0, P0, V0, U0), lbx, ubx)
     tau = np.asarray(tau_lim, float)
-    tl = np.tile(tau, 3 * K)
+    tl = np.tile(tau, (2 + interior) * K)
     lbg = np.concatenate([np.zeros(2 * K * N), -tl])
     ubg = np.concatenate([np.zeros(2 * K * N), tl])
     t0 = time.perf_counter()
@@ -188,57 +191,62 @@ def free_step_reference(ref: Plan, tau_lim, payload: bool = False, max_iter: int
     wall = time.perf_counter() - t0
     st = solver.stats()
     h, P, V, U = _unpack(res["x"], K, N)
-    pts, dense = _torque_check(h, P, V, U, tau, payload)
+    pts, dense = _torque_check(h, P, V, U, tau, payload, interior)
     return Reference(float(h.sum()), str(st.get("return_status", "")), int(st.get("iter_count", 0)), wall,
                      h, P, V, U, pts, dense, float(h0.sum()), int(np.sum(h <= h_lo * (1 + 1e-6))))
 
 
-def _torque_check(h, P, V, U, tau_lim, payload):
-    """Largest |tau| / tau_lim by ``pinocchio.rnea`` (independent of the program's RNEA): at
-    every node with both adjacent controls and at every step's middle; and at RATE along the
-    pieces p(s) = p_i + s v_i + s^2 u_i / 2 (the exact integration of the solver's controls
-    from each node, so it shows the solver's equality residuals too)."""
+def _torque_check(h, P, V, U, tau_lim, payload, interior=1):
+    """Per joint, the largest |tau| / tau_lim by ``pinocchio.rnea`` (independent of the
+    program's RNEA): at every node with both adjacent controls and at the program's points
+    inside every step (the middle for ``interior`` = 1); and at RATE along the pieces
+    p(s) = p_i + s v_i + s^2 u_i / 2 (the exact integration of the solver's controls from
+    each node, so it shows the solver's equality residuals too)."""
     model = load_model(ROBOT, payload)
     data = model.createData()
 
-    def ratio(q, v, a):
-        return float(np.max(np.abs(pin.rnea(model, data, q, v, a)) / tau_lim))
+    def ratio(i, s):
+        q, v, a = P[i] + s * V[i] + s * s * U[i] / 2, V[i] + s * U[i], U[i]
+        return np.abs(pin.rnea(model, data, q, v, a)) / tau_lim
 
-    worst = 0.0
-    for i in range(h.size):
-        s = h[i] / 2
-        worst = max(worst, ratio(P[i], V[i], U[i]), ratio(P[i + 1], V[i + 1], U[i]),
-                    ratio(P[i] + s * V[i] + s * s * U[i] / 2, V[i] + s * U[i], U[i]))
-    dense = 0.0
+    fractions = np.concatenate([[0.0, 1.0], np.arange(1, interior + 1) / (interior + 1)])
+    worst = np.max([ratio(i, f * h[i]) for i in range(h.size) for f in fractions], axis=0)
     edges = np.concatenate([[0.0], np.cumsum(h)])
-    for ts in np.arange(0.0, edges[-1], 1.0 / RATE):
-        i = min(int(np.searchsorted(edges, ts, side="right") - 1), h.size - 1)
-        s = ts - edges[i]
-        dense = max(dense, ratio(P[i] + s * V[i] + s * s * U[i] / 2, V[i] + s * U[i], U[i]))
+    ts = np.append(np.arange(0.0, edges[-1], 1.0 / RATE), edges[-1])
+    steps = np.clip(np.searchsorted(edges, ts, side="right") - 1, 0, h.size - 1)
+    dense = np.max([ratio(i, t - edges[i]) for i, t in zip(steps, ts)], axis=0)
     return worst, dense
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--limits", type=float, nargs="+", default=[4.0, 2.0, 1.0], help="joint 1's torque limits (N m)")
+    ap.add_argument("--via", type=int, default=len(VIA), help="plan through the first VIA via-points only (default all 8)")
+    ap.add_argument("--interior", type=int, default=1,
+                    help="torque points inside every step of the reference, equally spaced (default 1: the middle)")
     ap.add_argument("--max-iter", type=int, default=3000, help="IPOPT's iteration limit (default 3000)")
     args = ap.parse_args()
-    print("PUMA 600, report case (n = 8, N = 6), Table 2 limits, joint 1's torque limit lowered; C1, constrained")
-    print("refined: plan(refine=True), 20 equal steps per stretch, verified with the torque at 1 kHz;")
-    print(f"free steps: every step's duration a variable (>= {H_MIN:g} x its start), torque at nodes (both controls)"
-          " and midpoints, started from the refined plan, IPOPT exact Hessian")
-    head = (f"{'tau1 [N m]':>10s} {'refined [s]':>12s} {'checks.ok':>9s} {'free [s]':>10s} {'ref/free':>9s}"
-            f" {'IPOPT status':>26s} {'iter':>5s} {'wall [s]':>8s} {'tau/lim pts':>11s} {'holds':>5s}"
-            f" {'tau/lim 1kHz':>12s} {'h at min':>8s}")
+    via = VIA[:args.via]
+    inside = "midpoints" if args.interior == 1 else f"{args.interior} equally spaced points inside every step"
+    print(f"PUMA 600, report case (n = {len(via)} via-points, N = 6), Table 2 limits, joint 1's torque limit "
+          "lowered; C1, constrained")
+    print("refined: plan(refine=True), 20 equal steps per stretch; checks.ok: the planner's verifier (torque at 1 kHz)")
+    print(f"free: every step's duration a variable (>= {H_MIN:g} x its start), torque at the nodes (both controls) "
+          f"and {inside}, started from the refined plan, IPOPT exact Hessian (wall: the solve, not the build)")
+    print("tau/lim: the free-step solution's largest |tau| / limit (pinocchio.rnea), joint 1 and all joints, at the "
+          "program's points (holds: within 1e-6) and at 1 kHz along its pieces")
+    head = (f"{'tau1 [N m]':>10s} {'refined [s]':>11s} {'checks.ok':>9s} {'free [s]':>9s} {'ref/free':>8s}"
+            f" {'IPOPT status':>15s} {'iter':>5s} {'wall [s]':>8s} {'tau1 pts':>8s} {'all pts':>8s} {'holds':>5s}"
+            f" {'tau1 1kHz':>9s} {'all 1kHz':>9s}")
     print(head)
     for t1 in args.limits:
         tau = torque_limits(t1)
-        ref = refined_plan(tau)
-        r = free_step_reference(ref, tau, max_iter=args.max_iter)
-        print(f"{t1:10g} {ref.total_time:12.4f} {str(ref.verification.ok):>9s} {r.time:10.4f}"
-              f" {ref.total_time / r.time:9.5f} {r.status:>26s} {r.iterations:5d} {r.wall_s:8.1f}"
-              f" {r.torque_points:11.6f} {str(r.torque_ok):>5s} {r.torque_dense:12.6f} {r.h_min_active:8d}",
-              flush=True)
+        ref = plan(Problem(via, limits(tau), robot=ROBOT, dynamics=True, refine=True))
+        r = free_step_reference(ref, tau, max_iter=args.max_iter, interior=args.interior)
+        print(f"{t1:10g} {ref.total_time:11.4f} {str(ref.verification.ok):>9s} {r.time:9.4f}"
+              f" {ref.total_time / r.time:8.5f} {r.status:>15s} {r.iterations:5d} {r.wall_s:8.1f}"
+              f" {r.torque_points[0]:8.4f} {r.torque_points.max():8.4f} {str(r.torque_ok):>5s}"
+              f" {r.torque_dense[0]:9.4f} {r.torque_dense.max():9.4f}", flush=True)
 
 
 if __name__ == "__main__":
