@@ -33,7 +33,15 @@ from .ocqs.layout import ClampedSpline, knot_positions, knot_times
 from .ocqs.pairs import PairSet
 from .ocqs.scaling import scale_factor
 from .ocqs.search import Fitter, SearchStats, run_search
-from .ocqs.selection import FLYING, SPLINE_EXTRAS, flying_pairs, select_pairs, spline_candidates
+from .ocqs.selection import (
+    FLYING,
+    SPLINE_EXTRAS,
+    SPLINE_FACTORS_C1,
+    SPLINE_SLOWDOWNS,
+    flying_pairs,
+    select_pairs,
+    spline_candidates,
+)
 from .problem import Problem
 from .refine import RefineReport, refine_plan
 from .tolerances import excursion
@@ -132,37 +140,60 @@ def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> 
     return Trajectory(bs, cs, ks, np.asarray(timing.via_times, float), list(names))
 
 
+def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, slowdowns) -> list:
+    """(total, pairs) of the spline states along the C1 timing of the searched pairs times each
+    slowdown, each timed whole with ``order``'s connections, fastest first ([] when the C1
+    timing has none). See docs/ALGORITHM.md, "Spline states"."""
+    V, A, J = fitter.vlim, fitter.alim, fitter.jlim
+    try:
+        c1_times = c1.synchronise(searched, V, A, J, problem.mode).via_times
+    except InfeasibleProblem:
+        return []
+    ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
+                 for st in (fitter.start, fitter.end))
+    return spline_candidates(fitter.via, c1_times, V, A, J if order is c2 else np.inf,
+                             lambda p: order.synchronise(p, V, A, J, problem.mode).total_time, ends,
+                             (fitter.moving, fitter.stops), slowdowns)
+
+
+def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
+    """C1: the searched pairs, or the fastest spline states along their timing when those make
+    a faster plan, each compensated as the plan will be (so never slower than the search's
+    plan; docs/ALGORITHM.md, "Spline states")."""
+    if not (problem.search.enabled and problem.search.spline_states):  # the report's construction
+        return searched
+    starts = _spline_starts(fitter, searched, problem, c1, SPLINE_FACTORS_C1)
+    best, best_time = searched, np.inf
+    for pairs in [searched] + [p for t, p in starts[:2] if np.isfinite(t)]:
+        try:
+            total = compensate(c1, fitter, pairs.select(fitter.moving, fitter.stops), problem.mode)[1].total_time
+        except InfeasibleProblem:
+            continue
+        if total < best_time:
+            best, best_time = pairs, total
+    return best
+
+
 def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
     """C2: the pairs chosen again with jerk-limited connections in mind (planner.ocqs.selection)
     among the searched ones, the first fit's, the stop pairs, flying pairs and the states of
     splines along the C1 timing of the searched pairs, starting from the fastest of the
-    spline states and the stop pairs (docs/ALGORITHM.md, "C2 mode")."""
+    spline states and the stop pairs (docs/ALGORITHM.md, "Spline states")."""
     s = problem.search
     V, A, J = fitter.vlim, fitter.alim, fitter.jlim
     first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
     extra = [flying_pairs(fitter.via, V, f) for f in FLYING]
-
-    def total_of(p: PairSet) -> float:
-        return c2.synchronise(p, V, A, J, problem.mode).total_time
-
     start = fitter.stops
-    try:
-        c1_times = c1.synchronise(searched, V, A, J, problem.mode).via_times
-    except InfeasibleProblem:
-        c1_times = None
-    if c1_times is not None:
-        ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
-                     for st in (fitter.start, fitter.end))
-        splines = spline_candidates(fitter.via, c1_times, V, A, J, total_of, ends, (fitter.moving, fitter.stops))
-        if splines:
-            try:
-                stopping = total_of(start)
-            except InfeasibleProblem:
-                stopping = np.inf
-            if splines[0][0] < stopping:
-                extra.append(start)
-                start, splines = splines[0][1], splines[1:]
-            extra += [p for t, p in splines[:SPLINE_EXTRAS] if np.isfinite(t)]
+    splines = _spline_starts(fitter, searched, problem, c2, SPLINE_SLOWDOWNS) if s.spline_states else []
+    if splines:
+        try:
+            stopping = c2.synchronise(start, V, A, J, problem.mode).total_time
+        except InfeasibleProblem:
+            stopping = np.inf
+        if splines[0][0] < stopping:
+            extra.append(start)
+            start, splines = splines[0][1], splines[1:]
+        extra += [p for t, p in splines[:SPLINE_EXTRAS] if np.isfinite(t)]
     return select_pairs(start, [searched, first], V, A, J, problem.mode, extra=extra)
 
 
@@ -187,7 +218,7 @@ class Continuity:
 
 
 CONTINUITY = {
-    "C1": Continuity(c1, None, True, _bound_c1),
+    "C1": Continuity(c1, _choose_pairs_c1, True, _bound_c1),
     "C2": Continuity(c2, _choose_pairs_c2, False, _bound_c2),
 }
 

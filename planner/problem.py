@@ -54,6 +54,9 @@ class SearchOptions:
     enabled: bool = True
     theta_div: float | np.ndarray = float(np.deg2rad(10.0))  # report, section III.6 (or one per joint)
     tol: float = 0.01  # s, Table 3
+    # beyond the report: the states of splines along the search's timing are candidates of the
+    # plan too (docs/ALGORITHM.md, "Spline states"); False keeps the report's construction alone
+    spline_states: bool = True
 
 
 @dataclass
@@ -131,6 +134,8 @@ class Problem:
             raise InvalidProblem("must be positive", field="search.theta_div")
         if not (np.isfinite(s.tol) and s.tol > 0):
             raise InvalidProblem("must be positive", field="search.tol")
+        if not isinstance(s.spline_states, (bool, np.bool_)):
+            raise InvalidProblem("must be true or false", field="search.spline_states")
         if self.dynamics:
             if self.robot is None:
                 raise InvalidProblem("the dynamics need a robot model", field="robot")

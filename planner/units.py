@@ -23,7 +23,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .checks.bounds import rest_to_rest_time
-from .problem import Problem, SearchOptions
+from .problem import Problem
 from .tolerances import excursion
 from .trajectory import Trajectory
 
@@ -76,7 +76,7 @@ class Scales:
         limits = replace(lim, velocity=lim.velocity * tau / s, acceleration=lim.acceleration * tau ** 2 / s,
                          jerk=lim.jerk * tau ** 3 / s, lower=(lim.lower - o) / s, upper=(lim.upper - o) / s)
         theta = np.broadcast_to(np.asarray(p.search.theta_div, float), (p.N,)) / s
-        search = SearchOptions(p.search.enabled, theta, p.search.tol / tau)
+        search = replace(p.search, theta_div=theta, tol=p.search.tol / tau)
         via = (p.via_points - o) / s
         via = np.clip(via, limits.lower, limits.upper)  # a via-point on a bound stays on it after the offset
         states = {f"{end}_{kind}": getattr(p, f"{end}_{kind}") * (tau ** k / s)
@@ -145,8 +145,8 @@ def rounded_input(p: Problem) -> Problem:
                      lower=lower, upper=upper,
                      torque=None if lim.torque is None else _floor_bits(lim.torque, VALUE_BITS))
     theta = _nearest_bits(p.search.theta_div, VALUE_BITS)
-    search = SearchOptions(p.search.enabled, float(theta) if theta.ndim == 0 else theta,
-                           float(_nearest_bits(p.search.tol, VALUE_BITS)))
+    search = replace(p.search, theta_div=float(theta) if theta.ndim == 0 else theta,
+                     tol=float(_nearest_bits(p.search.tol, VALUE_BITS)))
     return replace(p, via_points=via2, limits=limits, search=search,
                    intervals=None if p.intervals is None else _nearest_bits(p.intervals, VALUE_BITS))
 

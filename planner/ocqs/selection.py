@@ -96,16 +96,18 @@ def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=
 # plans for twice the selection's time)
 SPLINE_SLOWDOWNS = tuple(1.0 + 0.2 * i for i in range(6))
 SPLINE_EXTRAS = len(SPLINE_SLOWDOWNS) - 1  # the spline candidates after the start that join the selection's
+# C1: the C1 timing itself and a little faster or slower (on the same problems the best was 0.9-1.0)
+SPLINE_FACTORS_C1 = (0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2)
 
 
 def spline_candidates(via: np.ndarray, c1_via_times: np.ndarray, vlim, alim, jlim, total_of, ends=None,
-                      boundary=None) -> list[tuple[float, PairSet]]:
-    """The :func:`spline_pairs` along the C1 timing slowed by each of SPLINE_SLOWDOWNS, with
-    the synchronised total ``total_of(pairs)`` of each (inf where it has no connections),
-    fastest first. ``boundary`` = (mask, pairs): where the mask is set (a moving start or
-    end) the boundary's pairs are kept."""
+                      boundary=None, slowdowns=SPLINE_SLOWDOWNS) -> list[tuple[float, PairSet]]:
+    """The :func:`spline_pairs` along the C1 timing times each of ``slowdowns``, with the
+    synchronised total ``total_of(pairs)`` of each (inf where it has no connections), fastest
+    first. ``boundary`` = (mask, pairs): where the mask is set (a moving start or end) the
+    boundary's pairs are kept."""
     out = []
-    for i, f in enumerate(SPLINE_SLOWDOWNS):
+    for i, f in enumerate(slowdowns):
         ps = spline_pairs(via, np.asarray(c1_via_times, float) * f, vlim, alim, jlim, ends)
         if ps is None:
             return []

@@ -96,6 +96,9 @@ class SearchModel(BaseModel):
     theta_div: Positive | None = Field(None, description="first search step, in the request's units (deg or "
                                                           "rad); default 10 degrees whatever the units")
     tol: Positive = Field(0.01, description="stop once a phase improves the time by less than this (s)")
+    spline_states: Flag = Field(True, description="beyond the report: the states of splines along the search's "
+                                                  "timing are candidates of the plan too; false: the report's "
+                                                  "construction alone (its published figures)")
 
 
 Factor = Annotated[float, Strict(), Field(gt=0, le=1, allow_inf_nan=False)]
@@ -428,7 +431,7 @@ class PlanRequest(BaseModel):
             intervals=None if self.intervals is None else np.asarray(self.intervals, float),
             mode=self.mode,
             continuity=self.continuity,
-            search=SearchOptions(self.search.enabled, theta, self.search.tol),
+            search=SearchOptions(self.search.enabled, theta, self.search.tol, self.search.spline_states),
             joint_names=names,
             robot=None if info is None else info.key,
             dynamics=dynamics,

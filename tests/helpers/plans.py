@@ -33,12 +33,12 @@ def puma_limits() -> Limits:
     )
 
 
-def puma_problem(mode: str = "constrained", search: bool = True, **kw) -> Problem:
+def puma_problem(mode: str = "constrained", search: bool = True, spline_states: bool = True, **kw) -> Problem:
     return Problem(
         via_points=np.deg2rad(PUMA_VIA_DEG),
         limits=puma_limits(),
         mode=mode,
-        search=SearchOptions(enabled=search),
+        search=SearchOptions(enabled=search, spline_states=spline_states),
         **kw,
     )
 

@@ -6,6 +6,7 @@ import pytest
 from pydantic import ValidationError
 
 from planner import InfeasibleProblem, InvalidProblem, Limits, Problem
+from planner.problem import SearchOptions
 from planner.robots import get_robot, puma_dh
 from planner.wire import PlanRequest, plan_request
 from tests.helpers.plans import PUMA_VIA_DEG, plan_verified
@@ -15,11 +16,12 @@ VEL, ACC, JERK = puma_dh.TABLE2_VELOCITY_DEG, puma_dh.TABLE2_ACCELERATION_DEG, p
 REPORT_TORQUE = np.array(puma_dh.TABLE2_TORQUE_NM)  # N m, Table 2
 
 
-def puma(torque, payload=False, mode="constrained", method="joint", continuity="C1"):
+def puma(torque, payload=False, mode="constrained", method="joint", continuity="C1", spline_states=True):
     lim = Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper,
                  np.asarray(torque, float))
     return plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), lim, mode=mode, continuity=continuity, robot="puma600",
-                                 dynamics=True, payload=payload, dynamics_method=method))
+                                 dynamics=True, payload=payload, dynamics_method=method,
+                                 search=SearchOptions(spline_states=spline_states)))
 
 
 def joint1(limit):
@@ -58,7 +60,9 @@ REPORT_TIMES = {4.0: 14.075, 2.0: 18.948, 1.0: 32.631}
 
 @pytest.mark.parametrize("limit", [4.0, 2.0, 1.0])
 def test_report_method_keeps_its_figures(limit):
-    assert puma(joint1(limit), method="report").total_time == pytest.approx(REPORT_TIMES[limit], abs=5e-4)
+    # the report's III.7 on the report's construction (no spline states): its published figures
+    p = puma(joint1(limit), method="report", spline_states=False)
+    assert p.total_time == pytest.approx(REPORT_TIMES[limit], abs=5e-4)
 
 
 @pytest.mark.parametrize("limit", [4.0, 2.0, 1.0])

@@ -8,7 +8,9 @@ purpose. A search that
 accepts a different pair changes the searched paths, the phases, a joint's minimised time
 or the total, so any of them failing means a decision changed. Totals are compared to a
 relative 1e-9 (a reordered floating-point sum may move the last digits, nothing more).
-Every plan also goes through the verifier.
+These plans are the report's construction (``spline_states`` off); the spline states that
+follow the search by default are judged at the end of the module. Every plan also goes
+through the verifier.
 """
 
 import numpy as np
@@ -28,7 +30,7 @@ CASES = [
 ]
 
 
-def random_problem(seed, n, N, mode, tight):
+def random_problem(seed, n, N, mode, tight, spline_states=False):
     """Via-points uniform in +-2 rad, limits drawn per joint; tight bounds just outside the
     via-points' range (so that stop pairs and clipped knots occur), else unbounded."""
     rng = np.random.default_rng(seed)
@@ -38,7 +40,8 @@ def random_problem(seed, n, N, mode, tight):
         lo, hi = via.min(0) - rng.uniform(0.01, 0.3, N), via.max(0) + rng.uniform(0.01, 0.3, N)
     else:
         lo, hi = np.full(N, -np.inf), np.full(N, np.inf)
-    return Problem(via_points=via, limits=Limits(v, a, j, lo, hi), mode=mode, search=SearchOptions(enabled=True))
+    return Problem(via_points=via, limits=Limits(v, a, j, lo, hi), mode=mode,
+                   search=SearchOptions(enabled=True, spline_states=spline_states))
 
 
 # Recorded with the tie-break (see the module docstring):
@@ -76,9 +79,30 @@ def _check(p, expected):
 
 @pytest.mark.parametrize("mode, search", list(PUMA_EXPECTED))
 def test_puma_search_accepts_the_recorded_pairs(mode, search):
-    _check(plan_verified(puma_problem(mode, search)), PUMA_EXPECTED[(mode, search)])
+    _check(plan_verified(puma_problem(mode, search, spline_states=False)), PUMA_EXPECTED[(mode, search)])
 
 
 @pytest.mark.parametrize("case, expected", list(zip(CASES, RANDOM_EXPECTED)), ids=[f"seed{c[0]}" for c in CASES])
 def test_random_search_accepts_the_recorded_pairs(case, expected):
     _check(plan_verified(random_problem(*case)), expected)
+
+
+# ---- the spline states after the search (docs/ALGORITHM.md, "Spline states") --------------------
+
+@pytest.mark.parametrize("mode", ["constrained", "unconstrained"])
+def test_puma_spline_states_shorten_the_searched_plan(mode):
+    searched = plan_verified(puma_problem(mode, spline_states=False))
+    p = plan_verified(puma_problem(mode))
+    assert p.total_time < searched.total_time
+    if mode == "constrained":  # 13.921 -> 13.546 s (the refined plan: 13.156 s)
+        assert p.total_time == pytest.approx(13.546, abs=1e-3)
+    # the search's own figures are the report's construction's either way
+    assert [r.searched_paths for r in p.per_joint] == [r.searched_paths for r in searched.per_joint]
+
+
+@pytest.mark.parametrize("case", CASES, ids=[f"seed{c[0]}" for c in CASES])
+def test_spline_states_never_slow_a_c1_plan(case):
+    """C1 takes the spline states only when they make the faster plan, compensated as the plan is."""
+    searched = plan_verified(random_problem(*case))
+    p = plan_verified(random_problem(*case, spline_states=True))
+    assert p.total_time <= searched.total_time * (1 + 1e-12)

@@ -210,7 +210,7 @@ def puma_in_rad() -> dict:
     body["via_points"] = [[x * f for x in row] for row in body["via_points"]]
     for k in ("velocity", "acceleration", "jerk"):
         body["limits"][k] = [x * f for x in body["limits"][k]]
-    body["search"] = {"enabled": True, "tol": 0.01}
+    body["search"] = {"enabled": True, "tol": 0.01, "spline_states": False}  # the search's own plan
     body["dynamics"] = False
     body["sample_rate"] = 0
     return body
@@ -218,7 +218,8 @@ def puma_in_rad() -> dict:
 
 def test_default_theta_div_is_ten_degrees_in_rad_and_in_deg():
     rad = verified_response(puma_in_rad())
-    deg_body = dict(PUMA_EXAMPLE, dynamics=False, sample_rate=0, search={"enabled": True, "tol": 0.01})
+    deg_body = dict(PUMA_EXAMPLE, dynamics=False, sample_rate=0,
+                    search={"enabled": True, "tol": 0.01, "spline_states": False})
     deg = verified_response(deg_body)
     assert abs(rad.total_time - deg.total_time) <= 1e-9 * deg.total_time
     assert rad.total_time == pytest.approx(13.921, abs=5e-4)  # the report's case (docs/REPRODUCTION.md)
