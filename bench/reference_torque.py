@@ -50,6 +50,7 @@ from planner.robots import load_model  # noqa: E402
 ROBOT = "puma600"
 H_MIN = 1e-3  # lower bound of every step duration, relative to the starting step
 TORQUE_TOL = 1e-6  # relative: the reference's torque "holds" at its points within this
+STEPS = 20  # steps per stretch of the start: the refinement's (planner.refine.STEPS, 20)
 RATE = 1000.0  # Hz, the informational dense check of the reference's pieces
 ACCEPTED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 
@@ -118,18 +119,18 @@ def _unpack(x, K, N):
     return h, P, V, U
 
 
-def nodes_of(ref: Plan):
-    """The refined plan's step nodes: its via instants cut into its steps per stretch, the
-    states there and the step durations. The steps are read from the plan's breaks (joint 1),
-    which are the transcription's nodes."""
+def nodes_of(ref: Plan, steps: int = STEPS):
+    """The starting nodes: the plan's via instants (shared by the joints in constrained mode),
+    every stretch cut into ``steps`` equal steps, the plan's states there. For a refined plan
+    these are its own step nodes (its breaks); when the planner kept OCQS's plan (at its lower
+    bound, say) they are samples of OCQS's pieces, as the refinement's warm start takes them.
+    Returns the node instants, positions and velocities and the node index of every via-point."""
     tr = ref.trajectory
-    t = np.asarray(tr.breaks[0], float)
-    vt = np.asarray(tr.via_times[0], float)
-    assert all(np.allclose(np.asarray(b, float), t) for b in tr.breaks), "the joints' steps differ"
-    assert np.all(np.isin(np.round(vt, 9), np.round(t, 9))), "a via instant is not a node"
-    stretch_nodes = np.searchsorted(t, vt - 1e-9)  # node index of every via-point
-    P, V = tr.evaluate(t, 0), tr.evaluate(t, 1)
-    return t, P, V, stretch_nodes
+    vt = np.asarray(tr.via_times, float)
+    assert np.allclose(vt, vt[0]), "the joints' via instants differ (constrained mode expected)"
+    vt = vt[0]
+    t = np.concatenate([np.linspace(vt[k], vt[k + 1], steps + 1)[:-1] for k in range(vt.size - 1)] + [vt[-1:]])
+    return t, tr.evaluate(t, 0), tr.evaluate(t, 1), np.arange(vt.size) * steps
 
 
 @dataclass
@@ -181,6 +182,7 @@ def free_step_reference(ref: Plan, tau_lim, payload: bool = False, max_iter: int
     lbx = _pack(h_lo, p_lo, v_lo, -u_hi)
     ubx = _pack(h_hi, p_hi, v_hi, u_hi)
     # the start: the refined plan's nodes; the controls from its velocities (exact for its pieces)
+    P0[vn], V0[[0, -1]] = via, 0.0  # exact already for a refined plan; OCQS's samples to rounding
     x0 = np.clip(_pack(h0, P0, V0, U0), lbx, ubx)
     tau = np.asarray(tau_lim, float)
     tl = np.tile(tau, (2 + interior) * K)
@@ -230,12 +232,13 @@ def main():
     inside = "midpoints" if args.interior == 1 else f"{args.interior} equally spaced points inside every step"
     print(f"PUMA 600, report case (n = {len(via)} via-points, N = 6), Table 2 limits, joint 1's torque limit "
           "lowered; C1, constrained")
-    print("refined: plan(refine=True), 20 equal steps per stretch; checks.ok: the planner's verifier (torque at 1 kHz)")
+    print("refined: plan(refine=True), 20 equal steps per stretch (kept: the plan the planner answered with); "
+          "checks.ok: the planner's verifier (torque at 1 kHz)")
     print(f"free: every step's duration a variable (>= {H_MIN:g} x its start), torque at the nodes (both controls) "
           f"and {inside}, started from the refined plan, IPOPT exact Hessian (wall: the solve, not the build)")
     print("tau/lim: the free-step solution's largest |tau| / limit (pinocchio.rnea), joint 1 and all joints, at the "
           "program's points (holds: within 1e-6) and at 1 kHz along its pieces")
-    head = (f"{'tau1 [N m]':>10s} {'refined [s]':>11s} {'checks.ok':>9s} {'free [s]':>9s} {'ref/free':>8s}"
+    head = (f"{'tau1 [N m]':>10s} {'refined [s]':>11s} {'kept':>7s} {'checks.ok':>9s} {'free [s]':>9s} {'ref/free':>8s}"
             f" {'IPOPT status':>15s} {'iter':>5s} {'wall [s]':>8s} {'tau1 pts':>8s} {'all pts':>8s} {'holds':>5s}"
             f" {'tau1 1kHz':>9s} {'all 1kHz':>9s}")
     print(head)
@@ -243,7 +246,7 @@ def main():
         tau = torque_limits(t1)
         ref = plan(Problem(via, limits(tau), robot=ROBOT, dynamics=True, refine=True))
         r = free_step_reference(ref, tau, max_iter=args.max_iter, interior=args.interior)
-        print(f"{t1:10g} {ref.total_time:11.4f} {str(ref.verification.ok):>9s} {r.time:9.4f}"
+        print(f"{t1:10g} {ref.total_time:11.4f} {ref.refine.kept:>7s} {str(ref.verification.ok):>9s} {r.time:9.4f}"
               f" {ref.total_time / r.time:8.5f} {r.status:>15s} {r.iterations:5d} {r.wall_s:8.1f}"
               f" {r.torque_points[0]:8.4f} {r.torque_points.max():8.4f} {str(r.torque_ok):>5s}"
               f" {r.torque_dense[0]:9.4f} {r.torque_dense.max():9.4f}", flush=True)
