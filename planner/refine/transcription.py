@@ -80,6 +80,14 @@ def _casadi():
 # initialisation and a lower initial barrier with the probing oracle. IPOPT is not very
 # sensitive to its start on these programs (docs/ALGORITHM.md, "Refinement"); these
 # settings took the fewest iterations from OCQS's plans of those tried.
+# tol 1e-6 and constr_viol_tol 1e-8 (were 1e-10, 1e-11): the answer is projected exactly and its
+# limits carry TIGHTEN anyway; 7-10 % fewer iterations, the objective moved by at most 1e-6 s a window
+# (most iterations follow the barrier down, so looser still buys little: 1e-4 saved 13 %). mu_init has
+# no effect with the adaptive strategy (the same iterations for 1e-2 .. 1e-5); monotone, the loqo and
+# quality-function oracles, no warm start, MUMPS's orderings (AMD, AMF, PORD, METIS, QAMD) and one
+# OpenBLAS thread were all measured even or slower on the windows of a 100-via-point walk.
+IPOPT = {"ipopt.tol": 1e-6, "ipopt.constr_viol_tol": 1e-8, "ipopt.bound_relax_factor": 0.0,
+         "ipopt.mu_strategy": "adaptive"}
 WARM = {"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4, "ipopt.mu_oracle": "probing"}
 
 
@@ -115,9 +123,11 @@ def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False, 
     :func:`_torque_points` is constrained too (the rows after the dynamics' equalities, their
     bounds the torque limits)."""
     ca = _casadi()
-    # With the torque the program is built on MX: the RNEA stays one mapped Function node (its
-    # derivatives generated once) instead of being expanded at every point (17 s to build on SX).
-    sym = ca.MX.sym if torque is not None else ca.SX.sym
+    # With the torque: on SX (TORQUE_SX), the RNEA expanded at every point. Its Jacobian is what each
+    # iteration evaluates (no Hessian: limited-memory); on MX, one mapped Function node, it was 57 ms an
+    # iteration (2.0 of 3.2 s CPU at 4 N m on the report's case), on SX 14 ms; the build takes ~3 s
+    # more, once per shape.
+    sym = ca.MX.sym if torque is not None and not TORQUE_SX else ca.SX.sym
     nT = S if shared else S * N
     K = S * M
     T = sym("T", nT)
@@ -146,8 +156,7 @@ def _solver(S: int, N: int, M: int, c2: bool, shared: bool, warm: bool = False, 
     x = ca.vertcat(*blocks)
     nlp = {"x": x, "f": ca.sum1(T), "g": ca.vertcat(*rows)}
     opts = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.max_iter": MAX_ITER,
-            "ipopt.tol": 1e-10, "ipopt.constr_viol_tol": 1e-11, "ipopt.bound_relax_factor": 0.0,
-            "ipopt.mu_strategy": "adaptive", "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {}),
+            **IPOPT, "ipopt.max_wall_time": WALL_TIME, **(WARM if warm else {}),
             **(TORQUE_OPTS if torque is not None else {})}
     return ca.nlpsol("ocqs_refine", "ipopt", nlp, opts), x.shape[0]
 
@@ -514,6 +523,8 @@ TORQUE_ROUNDS = 10
 # more iterations (35-63) at a fraction of the cost (1.6-4.4 s), to the same plans.
 TORQUE_OPTS = {"ipopt.hessian_approximation": "limited-memory"}
 PROGRAM_TORQUE_ROUNDS = 3  # re-solves with the program's torque limits lowered where samples between its points exceed
+TORQUE_STEPS = STEPS  # 10 steps: 13.693 s at 1 N m (1.7 % over the best known), 12: 13.587 s and no faster
+TORQUE_SX = True  # the torque rows expanded on SX (see _solver)
 TORQUE_TIGHTEN = 2e-3  # relative: the program's torque limits, so that the torque between its points holds too
 
 
@@ -563,7 +574,11 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     kw = dict(continuity=problem.continuity, mode=problem.mode, steps=steps, names=names, ends=ends)
     if dyn is not None and problem.mode == "constrained" and problem.robot is not None:
         # the torque inside the program: the arm can fold while a joint accelerates
-        kw.update(torque=(problem.robot, problem.payload), torque_limit=np.asarray(lim.torque, float))
+        kw.update(torque=(problem.robot, problem.payload), torque_limit=np.asarray(lim.torque, float),
+                  steps=min(steps, TORQUE_STEPS))
+        rep.steps = kw["steps"]
+    if windowed:
+        rep.steps = WINDOW_STEPS
     try:
         if windowed:
             traj = _refine_windows(start, args, kw, lim, rep, deadline)
@@ -618,6 +633,11 @@ def _refine_whole(problem, args, kw, start: Trajectory, dyn, lim, rep: RefineRep
 
 
 WINDOW = 12  # stretches: a constrained program with more is refined by windows of this many
+# steps per stretch in a window: 8 against 20 cost 0.26 % (C1) and 0.56 % (C2) of the refined time on a
+# 100-via-point walk, for 2.5-3.5 x less compute (the cost of an iteration is linear in the steps)
+WINDOW_STEPS = 8
+# the second pass's windows, one centred on each seam of the first, this fraction of WINDOW long (0: no second pass)
+SEAM = 0.5
 # s from the plan's start after which no window's solve starts; the windows after it keep OCQS's pieces
 # (the service's budget is 30 s by default: this leaves room for the last solve and the verification)
 REFINE_BUDGET = 20.0
@@ -676,6 +696,18 @@ def _as_part(traj: Trajectory) -> list:
             for b, c, k in zip(traj.breaks, traj.coeffs, traj.kinds)]
 
 
+def _passes(S: int) -> list:
+    """The windows' passes over S stretches: each a list of (a, b, solved) covering 0..S."""
+    seams = list(range(WINDOW, S, WINDOW))
+    out = [[(a, b, True) for a, b in zip([0] + seams, seams + [S])]]
+    if SEAM:
+        h = max(int(WINDOW * SEAM) // 2, 2)  # at least 4 stretches: 2 lost 1.4 % against the whole program
+        edges = sorted({0, S, *(e for s in seams for e in (max(s - h, 0), min(s + h, S)))})
+        wins = {(max(s - h, 0), min(s + h, S)) for s in seams}
+        out.append([(a, b, (a, b) in wins) for a, b in zip(edges[:-1], edges[1:])])
+    return out
+
+
 def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadline: float) -> Trajectory:
     """A long constrained program refined by windows of WINDOW consecutive stretches, each a
     transcription between the plan's own states at its first and last via-point (the
@@ -685,15 +717,15 @@ def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadlin
     (perf_counter); the windows after it keep their pieces. Linear in the program's length."""
     via, V, A, J = args[:4]
     S = via.shape[0] - 1
+    kw = {**kw, "steps": WINDOW_STEPS}
     ends, steps, c2 = kw["ends"], kw["steps"], kw["continuity"] == "C2"
     cur = start
-    for first in (0, WINDOW // 2):
-        edges = sorted({0, S, *range(first, S, WINDOW)})
+    for pieces in _passes(S):
         parts, vts = [], []
-        for a, b in zip(edges[:-1], edges[1:]):
+        for a, b, solve_it in pieces:
             vt = np.asarray(cur.via_times[0], float)
             part, local = _cut(cur, vt[a], vt[b]), vt[a:b + 1] - vt[a]
-            if time.perf_counter() < deadline:
+            if solve_it and time.perf_counter() < deadline:
                 sa, sb = (cur.evaluate(np.array([vt[i]]), 1)[0] for i in (a, b))
                 aa, ab = ((cur.evaluate(np.array([vt[i]]), 2)[0] if c2 else np.zeros(len(V))) for i in (a, b))
                 e = Ends(ends.v0 if a == 0 else sa, ends.a0 if a == 0 else aa,

@@ -49,8 +49,8 @@ needs_casadi = pytest.mark.skipif(not refine_pkg.available(), reason="the option
 # The reference optimum of a general NLP on the report's case (s), constrained mode.
 REFERENCE = {"C1": 13.151, "C2": 16.032}
 # Measured OCQS totals of the report's case without refinement (s): the refinement's start.
-OCQS_TOTAL = {("C1", "constrained"): 13.921, ("C2", "constrained"): 16.954,
-              ("C1", "unconstrained"): 11.442, ("C2", "unconstrained"): 13.890}
+OCQS_TOTAL = {("C1", "constrained"): 13.390, ("C2", "constrained"): 16.954,
+              ("C1", "unconstrained"): 11.271, ("C2", "unconstrained"): 13.890}
 # The report's torque limits (N m), PUMA 600 joints 1-6.
 PUMA_TORQUE = list(puma_dh.TABLE2_TORQUE_NM)
 SOLVED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
@@ -84,7 +84,7 @@ def assert_report_consistent(p, plain):
     assert r.ocqs_time == plain.total_time  # the same deterministic OCQS plan it started from
     assert r.kept in ("refined", "ocqs")
     assert r.dilation >= 1.0
-    assert r.steps == refine_mod.STEPS
+    assert r.steps == (refine_mod.WINDOW_STEPS if r.solver_status.endswith("windows refined") else refine_mod.STEPS)
     assert p.total_time <= plain.total_time
     kinds = {k for ks in p.trajectory.kinds for k in ks}
     if r.kept == "refined":
@@ -380,7 +380,7 @@ def test_the_report_torque_limits_need_no_torque_round(refine_plans):
     assert max(p.verification.max_ratio["torque"]) < 1.0
     # the same plan as without the dynamics, to IPOPT's rounding (the program with the torque
     # rows takes another path to it: a limited-memory Hessian)
-    assert p.total_time == pytest.approx(refine_plans("C1", "constrained", True).total_time, rel=1e-9)
+    assert p.total_time == pytest.approx(refine_plans("C1", "constrained", True).total_time, rel=1e-7)
 
 
 @needs_casadi
@@ -555,7 +555,7 @@ def test_solve_cold_and_warm_reach_the_same_optimum(refine_plans, continuity):
     assert cold.trajectory.total_time == pytest.approx(warm.trajectory.total_time, abs=1e-3)
     # the warm start is the one plan() uses
     assert warm.trajectory.total_time == pytest.approx(refine_plans(continuity, "constrained", True).total_time,
-                                                       abs=1e-9)
+                                                       abs=1e-7)  # IPOPT's tolerance (tol 1e-6) apart
     assert warm.trajectory.total_time < plain.total_time
 
 
@@ -696,12 +696,12 @@ def walk_problem(n: int, continuity: str, refine: bool, seed: int = 7) -> Proble
 @needs_casadi
 @pytest.mark.parametrize("continuity", ["C1", "C2"])
 def test_a_long_program_is_refined_by_windows_verified_and_never_slower(continuity, monkeypatch):
-    monkeypatch.setattr(refine_mod, "WINDOW", 4)  # 9 stretches: windows of 4, 4, 1 then 2, 4, 3
+    monkeypatch.setattr(refine_mod, "WINDOW", 4)  # 9 stretches: windows of 4, 4, 1 then 2 across the seams
     plain = planned(walk_problem(10, continuity, False))
     p = planned(walk_problem(10, continuity, True))  # verified: the seams are continuous to the verifier
     assert_report_consistent(p, plain)
     r = p.refine
-    assert r.windows == 6 and 0 < r.windows_refined <= r.windows
+    assert r.windows == 5 and 0 < r.windows_refined <= r.windows
     assert r.kept == "refined" and p.total_time < plain.total_time
     assert p.total_time >= p.lower_bound
     via_instants = np.asarray(p.trajectory.via_times)
