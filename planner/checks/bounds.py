@@ -629,25 +629,39 @@ def _peak_at_start(d, u, beta, A, J):
     D_u = D_r - up * s + J * s ** 3 / 6.0
     if d >= D_u:
         return t_u + (d - D_u) / u
-    # the envelope alone covers d before t_u: the root of its integral, by bisection (lower end)
+    # the envelope alone covers d before t_u: the root of its integral (increasing), bracketed
+    # by a secant (Illinois), its lower end
     a_p = min(A, np.sqrt(2.0 * up * J))
     hold = t_r - a_p / J
-    lo, hi = 0.0, t_u
+    if d <= 0.5 * A * hold * hold:
+        return np.sqrt(2.0 * d / A) * (1.0 - 1e-15)
+    lo, hi = max(hold, 0.0), t_u
+    flo = 0.5 * a_p * lo * lo - d
+    fhi = 0.5 * a_p * hold * hold + a_p * hold * (hi - hold) + 0.5 * a_p * (hi - hold) ** 2 \
+        - J * (hi - hold) ** 3 / 6.0 - d
+    side = 0
     for _ in range(60):
-        tm = 0.5 * (lo + hi)
-        if tm <= hold:
-            x = 0.5 * A * tm * tm
-        else:
-            r = tm - hold
-            x = 0.5 * a_p * hold * hold + a_p * hold * r + 0.5 * a_p * r * r - J * r ** 3 / 6.0
+        tm = (lo * fhi - hi * flo) / (fhi - flo) if fhi > flo else 0.5 * (lo + hi)
+        if not (lo < tm < hi):
+            tm = 0.5 * (lo + hi)
+        r = tm - hold
+        x = 0.5 * a_p * hold * hold + a_p * hold * r + 0.5 * a_p * r * r - J * r ** 3 / 6.0
         if x < d:
-            lo = tm
+            lo, flo = tm, x - d
+            if side == -1:
+                fhi *= 0.5
+            side = -1
         else:
-            hi = tm
+            hi, fhi = tm, x - d
+            if side == 1:
+                flo *= 0.5
+            side = 1
+        if hi - lo <= 1e-13 * hi:
+            break
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _rise_env(w, u1, a1, A, J):
     """(duration, loss) of the envelope E_w of every rise to the peak w > 0 (a = 0 there,
     v <= w before) from a state with v <= u1 and a <= a1 (a1 <= A): the fastest rise
@@ -677,7 +691,7 @@ def _rise_env(w, u1, a1, A, J):
     return t1 + th + t3, lam
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _peak_parts(w, u1, a1, u2, a2, A, J):
     """(t, lam, D surely above the true one) of both sides' envelopes at the peak w."""
     t1, l1 = _rise_env(w, u1, a1, A, J)
@@ -723,24 +737,24 @@ def _peaked(d, lo, V, u1, a1, u2, a2, A, J):
             if side == 1:
                 fl *= 0.5
             side = 1
-        if th - tl <= 1e-13 * tl or wh - wl <= 1e-15 * wh:
+        if th - tl <= 1e-10 * tl or wh - wl <= 1e-15 * wh:
             break
     return tl
 
 
 @njit(cache=True)
-def _toward(d, ulo, uhi, alo, ahi, V, A, J):
+def _toward(d, ulo, uhi, alo, ahi, V, A, J, floor=-np.inf):
     """C2: a lower bound on the time from a velocity in [ulo, uhi] (0 <= ulo, towards the
     end) and an acceleration in [alo, ahi] to a zero-velocity instant beyond d. With the
     peak velocity at the start (only when alpha <= 0): :func:`_peak_at_start`. Else the
     peak w is interior (a = 0 there), at least ulo + max(alo, 0)^2 / 2J: the rise to it
     stays below the envelope from the box's corner (uhi, ahi), the fall below the free
-    rise R_w reversed (Lemma 1): :func:`_peaked`."""
+    rise R_w reversed (Lemma 1): :func:`_peaked`. ``floor`` as in :func:`_monotone_c2`."""
     if d <= 0.0:
         return 0.0
     at_start = _peak_at_start(d, uhi, -min(alo, 0.0), A, J) if (alo <= 0.0 and uhi > 0.0) else np.inf
     lo = ulo + max(alo, 0.0) ** 2 / (2.0 * J)  # with alpha > 0 the peak is above u + alpha^2 / 2J
-    if lo > V:
+    if lo > V or at_start <= floor:
         return at_start
     return min(at_start, _peaked(d, lo, V, uhi, ahi, 0.0, A, A, J))
 
@@ -758,7 +772,7 @@ def _to_zero(d, ulo, uhi, alo, ahi, V, A, J, rr):
     if ulo >= 0.0:
         t = max(t, _brake(ulo, alo, A, J)[0])
         if np.isfinite(J):
-            t = max(t, _toward(d, ulo, uhi, alo, ahi, V, A, J))
+            t = max(t, _toward(d, ulo, uhi, alo, ahi, V, A, J, t))
     else:
         tb, xb = _brake(-uhi, -ahi, A, J)
         t = max(t, tb + _stretch(d + xb, V, A, J, 0))
@@ -782,20 +796,55 @@ def _monotone_time(Dlo, Dhi, Dt, alo, ahi, ar, blo, bhi, br, V, A):
 
 
 @njit(cache=True)
-def _monotone_c2(D, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J):
+def _peak_at_end(D, u, beta, x1, g1, A, J):
+    """C2: a lower bound on the time of a motion covering D > 0 whose velocity peaks at
+    its start at u (the largest of the box) with the acceleration -beta <= 0 there. In
+    reversed time the velocity rises from the end's state (at most x1, slope at most g1)
+    to u, reached with slope beta and staying <= u; continued by a ramp-down of the slope
+    from beta at -J it peaks at u' = u + beta^2 / 2J, so (Lemma 3, docs/ALGORITHM.md) it
+    stays below min(u, E), E the rise envelope from the corner (min(x1, u), g1) to u'
+    (:func:`_rise_env`); that rises with u and beta. When beta is at most E's top
+    acceleration, E passes u with slope beta on its ramp-down at t_u = t_E - beta / J and
+    the distance is at most D_u + u (T - t_u) past it, D_u = u' t_u - lam_E +
+    beta^3 / 6J^2: T >= t_u + (D - D_u) / u when D >= D_u; else T >= D / u."""
+    if u <= 0.0:
+        return np.inf
+    up = u + beta * beta / (2.0 * J)
+    xs = min(x1, u)
+    g = up - xs
+    al = min(g1, np.sqrt(2.0 * J * g))
+    ap = min(A, np.sqrt(0.5 * (2.0 * J * g + al * al)))
+    if beta > ap:
+        return D / u
+    t_e, lam = _rise_env(up, xs, g1, A, J)
+    s = beta / J
+    t_u = t_e - s
+    D_u = up * t_u - lam + J * s ** 3 / 6.0
+    D_u += 1e-13 * (up * t_u + lam)  # taken from above: rounding only lowers the result
+    if D_u <= D:
+        return t_u + (D - D_u) / u
+    return D / u
+
+
+@njit(cache=True)
+def _monotone_c2(D, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J, floor=-np.inf):
     """C2: a lower bound on the time of a window without an interior reversal covering the
     displacement D > 0, from a velocity in [u0, u1] and an acceleration in [q0, q1] (along
     the travel) to a velocity in [w0, w1] with, in reversed time, an acceleration in
-    [r0, r1]. Its velocity peaks somewhere: at the start (only if a <= 0 there; then
-    v <= u1 throughout and T >= D / u1), at the end likewise, or at an interior instant at
-    a w of at least both ends' u + max(a, 0)^2 / 2J, where :func:`_peaked` bounds it."""
-    lo = max(u0 + max(q0, 0.0) ** 2 / (2.0 * J), w0 + max(r0, 0.0) ** 2 / (2.0 * J))
-    t = _peaked(D, lo, V, u1, q1, w1, r1, A, J)
+    [r0, r1]. Its velocity peaks somewhere: at the start (only if a <= 0 there:
+    :func:`_peak_at_end`), at the end likewise in reversed time, or at an interior instant
+    at a w of at least both ends' u + max(a, 0)^2 / 2J, where :func:`_peaked` bounds it.
+    ``floor``: a bound the caller has; when an end's case is below it, that case is
+    returned alone (the caller takes the larger)."""
+    t = np.inf
     if q0 <= 0.0:
-        t = min(t, D / u1 if u1 > 0.0 else np.inf)
-    if r0 <= 0.0:
-        t = min(t, D / w1 if w1 > 0.0 else np.inf)
-    return t
+        t = _peak_at_end(D, u1, -q0, w1, r1, A, J)
+    if r0 <= 0.0:  # in reversed time the end is a start
+        t = min(t, _peak_at_end(D, w1, -r0, u1, q1, A, J))
+    if t <= floor:  # the smallest case cannot lift the floor: the interior peak not needed
+        return t
+    lo = max(u0 + max(q0, 0.0) ** 2 / (2.0 * J), w0 + max(r0, 0.0) ** 2 / (2.0 * J))
+    return min(t, _peaked(D, lo, V, u1, q1, w1, r1, A, J))
 
 
 @njit(cache=True)
@@ -870,7 +919,7 @@ def _wtime(m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, so, eo,
         u0, u1, q0, q1, w0, w1, r0, r1 = -avhi, -avlo, -aahi, -aalo, -bvhi, -bvlo, balo, bahi
     t = _monotone_time(Dc - slack, Dc + slack, dF, u0, u1, ar, w0, w1, br, V, A)
     if np.isfinite(J) and Dc - slack > 0.0:  # C2: the velocity's peak, interior or at an end
-        t = max(t, _monotone_c2(Dc - slack, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J))
+        t = max(t, _monotone_c2(Dc - slack, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J, t))
     # moving away at one end: stop first, then the travel (to the other end: at rest when it
     # is a closed plan end, else free); moving towards a closed end at rest: brake
     if so and u1 <= 0.0:
@@ -1007,9 +1056,9 @@ def _default_grid(n: int, c2: bool) -> tuple[int, int]:
     """(velocity, acceleration) intervals per joint: fine for short programs, coarse for long
     ones, so that the bound stays a small part of the plan's compute (any grid is valid)."""
     if n <= 10:
-        return (24, 3) if c2 else (24, 1)
+        return (48, 3) if c2 else (24, 1)
     if n <= 24:
-        return (12, 2) if c2 else (16, 1)
+        return (16, 3) if c2 else (16, 1)
     return (8, 1) if n <= 64 else (4, 1)
 
 

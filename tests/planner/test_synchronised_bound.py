@@ -64,13 +64,13 @@ def test_the_report_case_is_bounded_at_12_88_s_and_the_refined_plan_within_1_022
     assert p.gap <= 1.022
 
 
-def test_the_report_case_in_c2_is_bounded_at_15_20_s_and_the_refined_plan_within_1_056():
-    """Not yet the issue's 1.045 (the bound would need 15.35 s): docs/ALGORITHM.md."""
+def test_the_report_case_in_c2_is_bounded_at_15_30_s_and_the_refined_plan_within_1_049():
+    """Not yet the issue's 1.045 (the bound would need 15.355 s): docs/ALGORITHM.md."""
     p = plan_verified(puma_problem(continuity="C2", refine=True))
-    assert 15.20 <= p.lower_bound_synchronised <= 16.032
+    assert 15.30 <= p.lower_bound_synchronised <= 16.032
     assert p.lower_bound == p.lower_bound_synchronised
     assert p.total_time == pytest.approx(REFINED_C2, abs=2e-3)
-    assert p.gap <= 1.056
+    assert p.gap <= 1.049
 
 
 def test_unconstrained_mode_has_no_synchronised_bound():
