@@ -110,9 +110,9 @@ def _torque_points(ca, P, V, A, U, h, c2: bool):
     if c2:
         a0 = A[:-1, :]
         mid = (p0 + s * (v0 + s * (a0 / 2 + s * U / 6)), v0 + s * (a0 + s * U / 2), a0 + s * U)
-        return [(P, V, A), mid]
+        return [(P, V, A)] + ([mid] if TORQUE_MID else [])
     mid = (p0 + s * (v0 + s * U / 2), v0 + s * U, U)
-    return [(P[:-1, :], V[:-1, :], U), (P[1:, :], V[1:, :], U), mid]
+    return [(P[:-1, :], V[:-1, :], U), (P[1:, :], V[1:, :], U)] + ([mid] if TORQUE_MID else [])
 
 
 @lru_cache(maxsize=32)
@@ -488,7 +488,7 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     if torque is not None:
         K = S * steps
         n_eq = (3 if c2 else 2) * K * N
-        n_pts = (K + 1) + K if c2 else 3 * K  # see _torque_points
+        n_pts = ((K + 1) + K * TORQUE_MID) if c2 else (2 + TORQUE_MID) * K  # see _torque_points
         lim = np.tile(np.asarray(torque_limit, float) * (1.0 - TORQUE_TIGHTEN), n_pts)
         lbg, ubg = np.concatenate([np.zeros(n_eq), -lim]), np.concatenate([np.zeros(n_eq), lim])
     with _LOCK:
@@ -524,8 +524,14 @@ TORQUE_ROUNDS = 10
 TORQUE_OPTS = {"ipopt.hessian_approximation": "limited-memory"}
 PROGRAM_TORQUE_ROUNDS = 3  # re-solves with the program's torque limits lowered where samples between its points exceed
 TORQUE_STEPS = STEPS  # 10 steps: 13.693 s at 1 N m (1.7 % over the best known), 12: 13.587 s and no faster
+# the torque at the middle of every step too: without (2/3 of the points) 4 and 2 N m took 0.6-0.9 s less
+# CPU for the same plans, but 1 N m overshot between the nodes, took 2 rounds and 13.554 s (13.496 with)
+TORQUE_MID = True
 TORQUE_SX = True  # the torque rows expanded on SX (see _solver)
-TORQUE_TIGHTEN = 2e-3  # relative: the program's torque limits, so that the torque between its points holds too
+# relative: the program's torque limits, so that the torque between its points holds too. 1e-2 (was 2e-3):
+# joint 1 at 1 N m on the report's case needs no re-solve round (35 iterations, was 35 + 21), 13.506 s
+# against 13.496 s; 4 and 2 N m unchanged (13.156 s)
+TORQUE_TIGHTEN = 1e-2
 
 
 def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: int = STEPS, lower_bound: float = 0.0,
