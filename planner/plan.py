@@ -34,6 +34,8 @@ from .ocqs.pairs import PairSet
 from .ocqs.scaling import scale_factor
 from .ocqs.search import Fitter, SearchStats, run_search
 from .ocqs.selection import (
+    C1_CONNECTIONS,
+    C1_VELOCITY_SCALES,
     FLYING,
     SPLINE_EXTRAS,
     SPLINE_FACTORS_C1,
@@ -41,6 +43,7 @@ from .ocqs.selection import (
     flying_pairs,
     select_pairs,
     spline_candidates,
+    state_pairs,
 )
 from .problem import Problem
 from .refine import RefineReport, refine_plan
@@ -140,38 +143,48 @@ def _assemble(pairs: PairSet, timing: Timing, conns: ConnectionTable, names) -> 
     return Trajectory(bs, cs, ks, np.asarray(timing.via_times, float), list(names))
 
 
-def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, slowdowns) -> list:
+def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, slowdowns, mode: str) -> list:
     """(total, pairs) of the spline states along the C1 timing of the searched pairs times each
     slowdown, each timed whole with ``order``'s connections, fastest first ([] when the C1
     timing has none). See docs/ALGORITHM.md, "Spline states"."""
     V, A, J = fitter.vlim, fitter.alim, fitter.jlim
     try:
-        c1_times = c1.synchronise(searched, V, A, J, problem.mode).via_times
+        c1_times = c1.synchronise(searched, V, A, J, mode).via_times
     except InfeasibleProblem:
         return []
     ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
                  for st in (fitter.start, fitter.end))
     return spline_candidates(fitter.via, c1_times, V, A, J if order is c2 else np.inf,
-                             lambda p: order.synchronise(p, V, A, J, problem.mode).total_time, ends,
+                             lambda p: order.synchronise(p, V, A, J, mode).total_time, ends,
                              (fitter.moving, fitter.stops), slowdowns)
 
 
 def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
-    """C1: the searched pairs, or the fastest spline states along their timing when those make
-    a faster plan, each compensated as the plan will be (so never slower than the search's
-    plan; docs/ALGORITHM.md, "Spline states")."""
+    """C1: the pairs chosen again (planner.ocqs.selection, with the acceleration-limited
+    connections) from the fastest spline states along the searched pairs' timing, among the
+    other spline states, those velocities scaled, the stop pairs and the searched pairs; kept
+    only when that makes a faster plan than the searched pairs, both compensated as the plan
+    will be (docs/ALGORITHM.md, "Spline states")."""
     if not (problem.search.enabled and problem.search.spline_states):  # the report's construction
         return searched
-    starts = _spline_starts(fitter, searched, problem, c1, SPLINE_FACTORS_C1)
-    best, best_time = searched, np.inf
-    for pairs in [searched] + [p for t, p in starts[:2] if np.isfinite(t)]:
+    V, A, J = fitter.vlim, fitter.alim, fitter.jlim
+    states = [p for t, p in _spline_starts(fitter, searched, problem, c1, SPLINE_FACTORS_C1, search_mode) if np.isfinite(t)]
+    if not states:
+        return searched
+    best = states[0]
+    scaled = [state_pairs(fitter.via, np.clip(best.v_start * f, -(1 - 1e-3) * V, (1 - 1e-3) * V), 0.0 * best.v_start)
+              for f in C1_VELOCITY_SCALES]
+    chosen = select_pairs(best, [searched], V, A, J, search_mode, extra=states[1:] + [fitter.stops] + scaled,
+                          connections=C1_CONNECTIONS)
+    fastest, fastest_time = searched, np.inf
+    for pairs in (searched, chosen):
         try:
-            total = compensate(c1, fitter, pairs.select(fitter.moving, fitter.stops), problem.mode)[1].total_time
+            total = compensate(c1, fitter, pairs.select(fitter.moving, fitter.stops), search_mode)[1].total_time
         except InfeasibleProblem:
             continue
-        if total < best_time:
-            best, best_time = pairs, total
-    return best
+        if total < fastest_time:
+            fastest, fastest_time = pairs, total
+    return fastest
 
 
 def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
@@ -184,17 +197,17 @@ def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search
     first = run_search(fitter, False, s.theta_div, s.tol, search_mode)[0]
     extra = [flying_pairs(fitter.via, V, f) for f in FLYING]
     start = fitter.stops
-    splines = _spline_starts(fitter, searched, problem, c2, SPLINE_SLOWDOWNS) if s.spline_states else []
+    splines = _spline_starts(fitter, searched, problem, c2, SPLINE_SLOWDOWNS, search_mode) if s.spline_states else []
     if splines:
         try:
-            stopping = c2.synchronise(start, V, A, J, problem.mode).total_time
+            stopping = c2.synchronise(start, V, A, J, search_mode).total_time
         except InfeasibleProblem:
             stopping = np.inf
         if splines[0][0] < stopping:
             extra.append(start)
             start, splines = splines[0][1], splines[1:]
         extra += [p for t, p in splines[:SPLINE_EXTRAS] if np.isfinite(t)]
-    return select_pairs(start, [searched, first], V, A, J, problem.mode, extra=extra)
+    return select_pairs(start, [searched, first], V, A, J, search_mode, extra=extra)
 
 
 def _bound_c1(problem: Problem) -> np.ndarray:

@@ -1,4 +1,4 @@
-"""Pair selection for ``continuity: "C2"`` (beyond the report).
+"""Pair selection (beyond the report): C2's pairs, and C1's after the spline states.
 
 The search of section III.6 judges pairs by the time of their acceleration-limited
 connections. With jerk-limited connections the best pairs differ: a pair that enters and
@@ -9,18 +9,21 @@ pairs that pass their via-point at a third or two thirds of V with zero accelera
 by the synchronised time of the two stretches the pair belongs to with Ruckig's
 connections, the joint's own at its next feasible duration (the same measure as the constrained search, eqs. 42-45 replaced as in
 docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
-sweep gains.
+sweep gains. The same choice serves C1 after the spline states (:data:`C1_CONNECTIONS`: the
+acceleration-limited connections' closed forms in place of Ruckig's).
 """
 
 from __future__ import annotations
 
 import heapq
+from typing import NamedTuple
 
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .. import poly
 from ..connections.c1 import min_time_scalar as c1_min_time
+from ..connections.c1 import next_feasible_scalar as c1_next_feasible
 from ..connections.c2 import duration, min_time, pair_accelerations
 from ..connections.table import NoConnection
 from .pairs import PairSet
@@ -98,6 +101,8 @@ SPLINE_SLOWDOWNS = tuple(1.0 + 0.2 * i for i in range(6))
 SPLINE_EXTRAS = len(SPLINE_SLOWDOWNS) - 1  # the spline candidates after the start that join the selection's
 # C1: the C1 timing itself and a little faster or slower (on the same problems the best was 0.9-1.0)
 SPLINE_FACTORS_C1 = (0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2)
+# C1: the fastest spline states' velocities scaled by these, candidates of the selection too
+C1_VELOCITY_SCALES = (0.8, 0.9, 0.95, 1.05, 1.1, 1.2)
 
 
 def spline_candidates(via: np.ndarray, c1_via_times: np.ndarray, vlim, alim, jlim, total_of, ends=None,
@@ -140,15 +145,49 @@ def _rows(ps: PairSet) -> tuple:
                                                           a_end, ps.before_via(), ps.after_via()))
 
 
+class Connections(NamedTuple):
+    """The connections a selection times its stretches with, all (pa, va, aa, pb, vb, ab, V, A,
+    J) as Ruckig's: ``min_time``, ``duration`` (T first: the feasible duration for T) and
+    ``below`` (at most min_time, cheaper: prunes candidates)."""
+
+    min_time: object
+    duration: object
+    below: object
+
+
+def _c2_below(pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    """At most the jerk-limited connection's minimum duration: the acceleration-limited one's
+    (a jerk-limited connection is one of the double integrator's under the same V and A),
+    less a relative 1e-9 for Ruckig's precision."""
+    return c1_min_time(pa, va, pb, vb, V, A) * (1.0 - 1e-9)
+
+
+def _c1_min_time(pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    return c1_min_time(pa, va, pb, vb, V, A)
+
+
+def _c1_duration(T, pa, va, aa, pb, vb, ab, V, A, J) -> float:
+    t = c1_next_feasible(T, pa, va, pb, vb, V, A, c1_min_time(pa, va, pb, vb, V, A))
+    if not np.isfinite(t):
+        raise NoConnection("no acceleration-limited connection of that duration")
+    return t
+
+
+C2_CONNECTIONS = Connections(min_time, duration, _c2_below)
+C1_CONNECTIONS = Connections(_c1_min_time, _c1_duration, _c1_min_time)
+
+
 def _others_max(row: np.ndarray, j: int) -> float:
     """The largest entry of ``row`` but its j-th (0 for a single joint)."""
     return max((x for i, x in enumerate(row.tolist()) if i != j), default=0.0)
 
 
 def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
-                    extra: list[PairSet] = ()) -> PairSet:
+                 extra: list[PairSet] = (), connections: Connections = C2_CONNECTIONS) -> PairSet:
     """Choose every (pair, joint) among ``candidates`` and their slowed copies and ``extra``
-    (PairSets, (n, N) each), beginning with ``start``."""
+    (PairSets, (n, N) each), beginning with ``start``, the stretches timed with
+    ``connections`` (C2's by default)."""
+    min_time, duration = connections.min_time, connections.duration
     n, N = start.dA.shape
     sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in SLOWDOWNS] + list(extra)
     rows = [_rows(s) for s in sets]
@@ -170,10 +209,8 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
         return t
 
     def conn_below(a: _Pair, b: _Pair, j: int) -> float:
-        """At most the jerk-limited connection's minimum duration: the acceleration-limited
-        one's (a jerk-limited connection is one of the double integrator's under the same V
-        and A), less a relative 1e-9 for Ruckig's precision. Only prunes candidates."""
-        return c1_min_time(a.pe, a.ve, b.ps, b.vs, vlim[j], alim[j]) * (1.0 - 1e-9)
+        """At most the connection's minimum duration (``connections.below``): only prunes."""
+        return connections.below(a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])
 
     def stretch(k: int, j: int, a: _Pair, b: _Pair) -> float:
         return a.after + conn(a, b, j) + b.before

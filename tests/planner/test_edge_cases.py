@@ -396,7 +396,10 @@ def test_verifier_reports_a_jerk_coefficient_scaled_up(puma_plans):
     p = puma_plans("constrained", True)
     tr = corrupted(p)
     k = int(np.argmax(np.abs(tr.coeffs[2][:, 3])))
-    tr.coeffs[2][k, 3] *= 100.0
+    # 100 x the largest jerk, or 100 x the limit where joint 3's pieces are all quadratics
+    # (the spline states' C1 plan has no cubic pairs there)
+    jerk = max(100.0 * abs(tr.coeffs[2][k, 3]), 100.0 * p.problem.limits.jerk[2] / 6.0)
+    tr.coeffs[2][k, 3] = jerk
     assert "jerk" in violations_of(tr, p.problem)
 
 

@@ -130,7 +130,10 @@ def test_refine_from_a_moving_state_keeps_the_state_and_is_never_slower(continui
     assert_pieces_verified(refined.model_dump(mode="json"), refined_req)  # the verifier checks the start state
     rep = refined.report.refine
     assert refined.total_time <= ocqs.total_time
-    assert rep.kept == "refined" and rep.dilation == 1.0  # a moving state is never dilated
+    # refined, or OCQS's plan already at the lower bound (C1 from t = 5 s: 8.389826 s against
+    # 8.389826 s, the spline states' plan)
+    assert rep.kept == "refined" or ocqs.total_time <= ocqs.report.lower_bound * (1 + 1e-6), rep.reason
+    assert rep.dilation == 1.0  # a moving state is never dilated
     start = np.array([[p.coeffs[k] * (1 if k < 2 else 2) for k in range(3)] for p in (j[0] for j in refined.pieces)]).T
     rows = 3 if continuity == "C2" else 2
     np.testing.assert_array_less(np.abs(start[:rows] - state[:rows]) / np.maximum(np.abs(state[:rows]), 1.0), 1e-9)

@@ -181,7 +181,7 @@ def test_command_line_prints_the_refinement(tmp_path):
     assert out.returncode == 0, out.stderr
     line = next(x for x in out.stdout.splitlines() if x.startswith("refinement"))
     m = re.match(r"refinement +(\d+\.\d+) s -> (\d+\.\d+) s", line)
-    assert m and float(m.group(1)) > 13.5 and float(m.group(2)) == pytest.approx(13.156, abs=1e-3), line
+    assert m and float(m.group(1)) > 13.3 and float(m.group(2)) == pytest.approx(13.156, abs=1e-3), line
     assert "checks       ok" in out.stdout
 
 
