@@ -154,8 +154,10 @@ def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, s
         return []
     ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
                  for st in (fitter.start, fitter.end))
-    return spline_candidates(fitter.via, c1_times, V, A, J if order is c2 else np.inf,
-                             lambda p: order.synchronise(p, V, A, J, mode).total_time, ends,
+    def total_of(p: PairSet) -> float:  # C2: ranked by the minimum durations alone (half the cost)
+        return c2.shortest_total(p, V, A, J, mode) if order is c2 else order.synchronise(p, V, A, J, mode).total_time
+
+    return spline_candidates(fitter.via, c1_times, V, A, J if order is c2 else np.inf, total_of, ends,
                              (fitter.moving, fitter.stops), slowdowns)
 
 
@@ -200,7 +202,7 @@ def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search
     splines = _spline_starts(fitter, searched, problem, c2, SPLINE_SLOWDOWNS, search_mode) if s.spline_states else []
     if splines:
         try:
-            stopping = c2.synchronise(start, V, A, J, search_mode).total_time
+            stopping = c2.shortest_total(start, V, A, J, search_mode)
         except InfeasibleProblem:
             stopping = np.inf
         if splines[0][0] < stopping:

@@ -58,10 +58,11 @@ class _Solver:
         minimum durations and the synchronisation ask for, the same solve)."""
         # Ruckig rejects a state on its limit by a rounding error; pull such states inside
         # by 1e-12 relative (far below the verifier's continuity tolerance).
-        va, vb, aa, ab = float(va), float(vb), float(aa), float(ab)
-        vi, ai = V * _IN, A * _IN
-        va, vb = min(max(va, -vi), vi), min(max(vb, -vi), vi)
-        aa, ab = min(max(aa, -ai), ai), min(max(ab, -ai), ai)
+        vi, ai = V * _IN, A * _IN  # (conditional expressions: a third of the cost of min / max here)
+        va = vi if va > vi else (-vi if va < -vi else float(va))
+        vb = vi if vb > vi else (-vi if vb < -vi else float(vb))
+        aa = ai if aa > ai else (-ai if aa < -ai else float(aa))
+        ab = ai if ab > ai else (-ai if ab < -ai else float(ab))
         # Ruckig's precision is absolute (about 1e-8 in position): solve from the origin,
         # and a small move scaled up to a unit one. Scaling every position, velocity,
         # acceleration, jerk and limit by the same s leaves the durations as they are.
@@ -414,6 +415,21 @@ def _tagged(f, k, j, *args, memo: dict | None = None):
     if key is not None:
         memo[key] = got
     return got
+
+
+def shortest_total(pairs: PairSet, vlim, alim, jlim, mode: str) -> float:
+    """At most :func:`synchronise`'s total time, from the connections' minimum durations alone
+    (no fixed-duration solve: blocked intervals ignored): half the cost, enough to rank
+    candidate pairs."""
+    n, N = pairs.dA.shape
+    V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
+    ends = _Ends(pairs)
+    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
+                     for k in range(n - 1)]).reshape(n - 1, N)
+    if mode == "constrained":
+        before, after = pairs.before_via(), pairs.after_via()
+        return float(np.sum(np.max(after[:-1] + cmin + before[1:], axis=1)))
+    return float(np.max(pairs.duration.sum(0) + cmin.sum(0)))
 
 
 def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None = None) -> Timing:
