@@ -275,7 +275,9 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 if mode != "unconstrained" and not sides:
                     continue
                 base = cost(cur[k][j])
-                floor = base - 1e-9 * (1 + base)
+                # (a start whose stretch has no connection of the duration asked costs inf: any
+                # finite candidate then improves it)
+                floor = base - 1e-9 * (1 + base) if np.isfinite(base) else np.inf
                 if mode != "unconstrained" and sum(others.values()) >= floor:
                     continue  # the other joints set both stretches: no pair of this joint can shorten them
                 # Branch and bound, the same choice as judging every candidate exactly (the
