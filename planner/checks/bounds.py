@@ -804,9 +804,10 @@ def _peak_at_end(D, u, beta, x1, g1, A, J):
     from beta at -J it peaks at u' = u + beta^2 / 2J, so (Lemma 3, docs/ALGORITHM.md) it
     stays below min(u, E), E the rise envelope from the corner (min(x1, u), g1) to u'
     (:func:`_rise_env`); that rises with u and beta. When beta is at most E's top
-    acceleration, E passes u with slope beta on its ramp-down at t_u = t_E - beta / J and
-    the distance is at most D_u + u (T - t_u) past it, D_u = u' t_u - lam_E +
-    beta^3 / 6J^2: T >= t_u + (D - D_u) / u when D >= D_u; else T >= D / u."""
+    acceleration and E >= 0 (its corner's velocity and slope >= 0), E passes u with slope
+    beta on its ramp-down at t_u = t_E - beta / J, the integral of min(u, E) over [0, T]
+    grows with T and is D_u + u (T - t_u) past t_u, D_u = u' t_u - lam_E + beta^3 / 6J^2:
+    T >= t_u + (D - D_u) / u when D >= D_u; else T >= D / u (min(u, E) <= u)."""
     if u <= 0.0:
         return np.inf
     up = u + beta * beta / (2.0 * J)
@@ -814,7 +815,7 @@ def _peak_at_end(D, u, beta, x1, g1, A, J):
     g = up - xs
     al = min(g1, np.sqrt(2.0 * J * g))
     ap = min(A, np.sqrt(0.5 * (2.0 * J * g + al * al)))
-    if beta > ap:
+    if beta > ap or xs < 0.0 or al < 0.0:  # (E may dip below 0: its integral not monotone in T)
         return D / u
     t_e, lam = _rise_env(up, xs, g1, A, J)
     s = beta / J
