@@ -443,7 +443,8 @@ class Solution:
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
           T_guess=None, steps: int = STEPS, stretch_scale=None, x0=None, names=None, margin: float = 0.0,
-          torque: tuple | None = None, torque_limit=None, ends: Ends | None = None, _rounds: int = 0) -> Solution:
+          torque: tuple | None = None, torque_limit=None, ends: Ends | None = None, _rounds: int = 0,
+          _unit: float | None = None) -> Solution:
     """One transcription solve and its exact, dilated plan.
 
     via (n, N) rad; V, A, J, lower, upper (N,). ``start``: a plan to start from (its via
@@ -461,6 +462,12 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
     via = np.asarray(via, float)
     n, N = via.shape
     ends = Ends.rest(N) if ends is None else ends
+    if _unit is None and torque is None:
+        unit = _time_unit(start, T_guess, x0, n - 1, N, continuity == "C2", mode == "constrained", steps)
+        if unit != 1.0:
+            return _solve_in_unit(unit, via, V, A, J, lower, upper, continuity=continuity, mode=mode, start=start,
+                                  T_guess=T_guess, steps=steps, stretch_scale=stretch_scale, x0=x0, names=names,
+                                  margin=margin, ends=ends)
     S, c2, shared = n - 1, continuity == "C2", mode == "constrained"
     lay = _Layout(S, N, steps, c2, shared)
     warm = start is not None or x0 is not None
@@ -506,12 +513,70 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
         if ck.max() > 1.0 and _rounds < EXCESS_ROUNDS:
             sol = solve(via, V, A, J, lower, upper, continuity=continuity, mode=mode, steps=steps,
                         stretch_scale=scale * np.where(ck > 1.0, ck * (1 + 1e-6), 1.0), x0=x, names=names,
-                        margin=margin, torque=torque, torque_limit=torque_limit, ends=ends, _rounds=_rounds + 1)
+                        margin=margin, torque=torque, torque_limit=torque_limit, ends=ends, _rounds=_rounds + 1,
+                        _unit=1.0)
             sol.iterations += iters
             return sol
         return Solution(traj, status, iters, 1.0, D, x)  # still over after the rounds: the verifier refuses it
     c = _dilation(traj, V, A, J)
     return Solution(dilate(traj, c), status, iters, c, D, x)
+
+
+# Stretch durations far from 1 s (the planner's own time unit makes them ~1e-3 for a program of 1000
+# via-points) leave IPOPT a badly scaled program: the first window of a 1000-via-point C2 walk started at
+# 1.4e7 of primal infeasibility, made 17 iterations in 8 s (MUMPS reallocating) and ran out of time, seven
+# times over. The solve then runs in a time unit of a power of two near the median stretch duration
+# (exact: the limits times 2^k, 2^2k, 2^3k and back), unless that is within TIME_UNIT_KEPT of 1.
+TIME_UNIT_KEPT = 8.0
+
+
+def _time_unit(start, T_guess, x0, S, N, c2, shared, steps) -> float:
+    if x0 is not None:
+        T = np.asarray(x0, float)[:S if shared else S * N]
+    elif start is not None:
+        T = np.diff(np.asarray(start.via_times, float), axis=1)
+    elif T_guess is not None:
+        T = np.asarray(T_guess, float)
+    else:
+        return 1.0
+    med = float(np.median(T))
+    if not np.isfinite(med) or med <= 0 or 1 / TIME_UNIT_KEPT <= med <= TIME_UNIT_KEPT:
+        return 1.0
+    return float(2.0 ** np.round(np.log2(med)))
+
+
+def _x_in_unit(x, unit, S, N, M, c2, shared):
+    """A decision vector in time units of ``unit`` seconds (T / unit, v * unit, a * unit^2, u * unit^(2|3))."""
+    lay = _Layout(S, N, M, c2, shared)
+    T, P, Vv, Aa, U = lay.unpack(np.asarray(x, float))
+    return lay.pack(T / unit, P, Vv * unit, Aa * unit ** 2 if c2 else None, U * unit ** (3 if c2 else 2))
+
+
+class _InUnit:
+    """A plan (or a :class:`_View`) read in time units of ``unit`` seconds: what :func:`_initial` samples."""
+
+    def __init__(self, traj, unit: float):
+        self.traj, self.unit = traj, unit
+        self.via_times = np.asarray(traj.via_times, float) / unit
+
+    def evaluate(self, t, order=0):
+        return self.traj.evaluate(np.asarray(t, float) * self.unit, order) * self.unit ** order
+
+
+def _solve_in_unit(unit, via, V, A, J, lower, upper, *, continuity, mode, start, T_guess, steps, stretch_scale, x0,
+                   names, margin, ends: Ends) -> Solution:
+    """:func:`solve` with time measured in ``unit`` seconds (a power of two: every scaling exact), its
+    answer back in seconds; the decision vector returned in seconds too (a re-solve's start)."""
+    S, N = via.shape[0] - 1, via.shape[1]
+    c2, shared = continuity == "C2", mode == "constrained"
+    e = Ends(ends.v0 * unit, ends.a0 * unit ** 2, ends.v1 * unit, ends.a1 * unit ** 2)
+    sol = solve(via, V * unit, A * unit ** 2, J * unit ** 3, lower, upper, continuity=continuity, mode=mode,
+                start=None if start is None else _InUnit(start, unit),
+                T_guess=None if T_guess is None else np.asarray(T_guess, float) / unit, steps=steps,
+                stretch_scale=stretch_scale, x0=None if x0 is None else _x_in_unit(x0, unit, S, N, steps, c2, shared),
+                names=names, margin=margin, ends=e, _unit=unit)
+    x = _x_in_unit(sol.x, 1.0 / unit, S, N, steps, c2, shared)
+    return Solution(dilate(sol.trajectory, unit), sol.status, sol.iterations, sol.dilation, sol.durations * unit, x)
 
 
 EXCESS_ROUNDS = 3  # re-solves with a moving state, lowering the limits of a stretch whose exact pieces leave one

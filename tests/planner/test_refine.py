@@ -740,3 +740,21 @@ def test_many_windowed_refinements_are_verified_and_never_slower(seed, monkeypat
     p = planned(walk_problem(n, continuity, True, seed=seed))
     assert_report_consistent(p, plain)
     assert p.refine.windows > 0
+
+
+@needs_casadi
+def test_a_program_in_a_short_time_unit_is_solved_in_seconds():
+    """The planner's own time unit makes a long program's stretches ~1e-3 long (a 1000-via-point
+    walk): the solve runs in a unit near its stretches' durations, so the report's C2 case
+    written in a unit 1024 times shorter reaches the same plan (in the unit of 1 s it left a
+    1000-via-point window at 1e7 of primal infeasibility until IPOPT's time ran out)."""
+    u = 1.0 / 1024
+    plain = planned(puma_case("C2", refine=False))
+    via, V, A, J, lo, hi = puma_args()
+    ref = solve(via, V, A, J, lo, hi, continuity="C2", start=plain.trajectory)
+    short = solve(via, V / u, A / u ** 2, J / u ** 3, lo, hi, continuity="C2", start=dilate(plain.trajectory, u))
+    back = dilate(short.trajectory, 1.0 / u)
+    check = verify(back, puma_case("C2", refine=False))
+    assert check.ok, check.violations
+    assert back.total_time == pytest.approx(ref.trajectory.total_time, rel=1e-6)
+    assert short.durations[:, 0].sum() * short.dilation == pytest.approx(short.trajectory.total_time, rel=1e-12)
