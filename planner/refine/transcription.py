@@ -680,13 +680,13 @@ def refine_plan(problem, via, keep, index, ocqs: Trajectory, dyn=None, steps: in
     return (traj if rep.kept == "refined" else ocqs), rep
 
 
-def _solve_within_bounds(args, kw, lim, start) -> Solution:
+def _solve_within_bounds(args, kw, lim, start, deadline: float = np.inf) -> Solution:
     """A solve from ``start``, then, where the exact pieces bulge past a position bound
-    between nodes, again from its answer with the bounds pulled in (twice at most; ``kw``
-    keeps the margin for what follows)."""
+    between nodes, again from its answer with the bounds pulled in (twice at most, none
+    started after ``deadline``; ``kw`` keeps the margin for what follows)."""
     sol = solve(*args, start=start, **kw)
     for _ in range(2):
-        if not _leaves_bounds(sol.trajectory, lim):
+        if not _leaves_bounds(sol.trajectory, lim) or time.perf_counter() >= deadline:
             break
         kw["margin"] = 1.5
         sol = solve(*args, x0=sol.x, **kw)
@@ -803,7 +803,8 @@ def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadlin
                          ends.v1 if b == S else sb, ends.a1 if b == S else ab)
                 rep.windows += 1
                 try:
-                    sol = _solve_within_bounds((via[a:b + 1], *args[1:]), {**kw, "ends": e}, lim, _View(cur, a, b))
+                    sol = _solve_within_bounds((via[a:b + 1], *args[1:]), {**kw, "ends": e}, lim, _View(cur, a, b),
+                                               deadline)
                     win = sol.trajectory
                     rep.iterations += sol.iterations
                     if (win.total_time < local[-1] and _dilation(win, V, A, J, steps).max() <= 1.0
