@@ -50,7 +50,7 @@ def _check(refined, r, slack=1.005):
 @pytest.mark.slow
 def test_refined_within_half_a_percent_of_free_steps_at_2_nm(ref):
     """The report's case, joint 1 at 2 N m (the others Table 2's): 13.1556 s refined against
-    13.1508 s with free steps (ratio 1.00036; IPOPT about 450 iterations, 60-90 s)."""
+    13.1508 s with free steps (ratio 1.00036; IPOPT about 400-500 iterations, 45-110 s)."""
     tau = ref.torque_limits(2.0)
     refined = ref.refined_plan(tau)
     assert_verified(refined)
