@@ -38,6 +38,7 @@ from .ocqs.selection import (
     C1_VELOCITY_SCALES,
     FLYING,
     SPLINE_EXTRAS,
+    SPLINE_EXTRAS_C1,
     SPLINE_FACTORS_C1,
     SPLINE_SLOWDOWNS,
     flying_pairs,
@@ -155,7 +156,11 @@ def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, s
     ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
                  for st in (fitter.start, fitter.end))
     def total_of(p: PairSet) -> float:  # C2: ranked by the minimum durations alone (half the cost)
-        return c2.shortest_total(p, V, A, J, mode) if order is c2 else order.synchronise(p, V, A, J, mode).total_time
+        if order is c2:
+            return c2.shortest_total(p, V, A, J, mode)
+        if mode == "constrained":  # the same total, by the search's compiled kernel
+            return c1.constrained_total(p, V, A)
+        return c1.synchronise(p, V, A, J, mode).total_time
 
     return spline_candidates(fitter.via, c1_times, V, A, J if order is c2 else np.inf, total_of, ends,
                              (fitter.moving, fitter.stops), slowdowns)
@@ -176,8 +181,9 @@ def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search
     best = states[0]
     scaled = [state_pairs(fitter.via, np.clip(best.v_start * f, -(1 - 1e-3) * V, (1 - 1e-3) * V), 0.0 * best.v_start)
               for f in C1_VELOCITY_SCALES]
-    chosen = select_pairs(best, [searched], V, A, J, search_mode, extra=states[1:] + [fitter.stops] + scaled,
-                          connections=C1_CONNECTIONS)
+    chosen = select_pairs(best, [searched], V, A, J, search_mode,
+                          extra=states[1:1 + SPLINE_EXTRAS_C1] + [fitter.stops] + scaled, connections=C1_CONNECTIONS,
+                          slowdowns=())
     fastest, fastest_time = searched, np.inf
     for pairs in (searched, chosen):
         try:

@@ -78,14 +78,17 @@ def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=
     via = np.asarray(via, float)
     n, N = via.shape
     V, A, J = (np.broadcast_to(np.asarray(x, float), (N,)) for x in (vlim, alim, jlim))
+    times = np.asarray(via_times, float)
+    if not (np.all(np.isfinite(times)) and np.all(np.diff(times, axis=1) > 0.0)):
+        return None
+    v0, v1 = (np.zeros(N), np.zeros(N)) if ends is None else (np.asarray(ends[0], float), np.asarray(ends[1], float))
     v, a = np.zeros((n, N)), np.zeros((n, N))
-    for j in range(N):
-        t = np.asarray(via_times[j], float)
-        if not (np.all(np.isfinite(t)) and np.all(np.diff(t) > 0.0)):
-            return None
-        bc = ((1, 0.0), (1, 0.0)) if ends is None else ((1, float(ends[0][j])), (1, float(ends[1][j])))
-        sp = CubicSpline(t, via[:, j], bc_type=bc)
-        v[:, j], a[:, j] = sp(t, 1), sp(t, 2)
+    # one spline of every joint when they share their via instants (constrained mode)
+    groups = [np.arange(N)] if np.all(times == times[:1]) else [np.array([j]) for j in range(N)]
+    for cols in groups:
+        t = times[cols[0]]
+        sp = CubicSpline(t, via[:, cols], bc_type=((1, v0[cols]), (1, v1[cols])))
+        v[:, cols], a[:, cols] = sp(t, 1), sp(t, 2)
     inside = 1.0 - 1e-3
     v = np.clip(v, -inside * V, inside * V)
     turn = inside * np.sqrt(2.0 * J * (V - np.abs(v)))  # a * v > 0 brings v to V unless |a| <= this
@@ -100,7 +103,8 @@ def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=
 SPLINE_SLOWDOWNS = tuple(1.0 + 0.2 * i for i in range(6))
 SPLINE_EXTRAS = len(SPLINE_SLOWDOWNS) - 1  # the spline candidates after the start that join the selection's
 # C1: the C1 timing itself and a little faster or slower (on the same problems the best was 0.9-1.0)
-SPLINE_FACTORS_C1 = (0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1, 1.2)
+SPLINE_FACTORS_C1 = (0.85, 0.9, 0.95, 1.0, 1.05, 1.1)
+SPLINE_EXTRAS_C1 = 3  # C1: the spline states after the fastest that join the selection's candidates
 # C1: the fastest spline states' velocities scaled by these, candidates of the selection too
 C1_VELOCITY_SCALES = (0.8, 0.9, 0.95, 1.05, 1.1, 1.2)
 
@@ -183,13 +187,14 @@ def _others_max(row: np.ndarray, j: int) -> float:
 
 
 def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
-                 extra: list[PairSet] = (), connections: Connections = C2_CONNECTIONS) -> PairSet:
+                 extra: list[PairSet] = (), connections: Connections = C2_CONNECTIONS,
+                 slowdowns=SLOWDOWNS) -> PairSet:
     """Choose every (pair, joint) among ``candidates`` and their slowed copies and ``extra``
     (PairSets, (n, N) each), beginning with ``start``, the stretches timed with
     ``connections`` (C2's by default)."""
     min_time, duration = connections.min_time, connections.duration
     n, N = start.dA.shape
-    sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in SLOWDOWNS] + list(extra)
+    sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in slowdowns] + list(extra)
     rows = [_rows(s) for s in sets]
     opts = [[[_Pair(r, k, j, i) for i, r in enumerate(rows)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]

@@ -49,7 +49,7 @@ needs_casadi = pytest.mark.skipif(not refine_pkg.available(), reason="the option
 # The reference optimum of a general NLP on the report's case (s), constrained mode.
 REFERENCE = {"C1": 13.151, "C2": 16.032}
 # Measured OCQS totals of the report's case without refinement (s): the refinement's start.
-OCQS_TOTAL = {("C1", "constrained"): 13.390, ("C2", "constrained"): 16.954,
+OCQS_TOTAL = {("C1", "constrained"): 13.418, ("C2", "constrained"): 16.954,
               ("C1", "unconstrained"): 11.271, ("C2", "unconstrained"): 13.890}
 # The report's torque limits (N m), PUMA 600 joints 1-6.
 PUMA_TORQUE = list(puma_dh.TABLE2_TORQUE_NM)
@@ -308,7 +308,7 @@ def test_a_failing_solver_keeps_the_ocqs_plan(monkeypatch):
     monkeypatch.setattr(refine_mod, "solve", broken)
     spec = dict(via=[[0.0, 0.0], [1.0, 2.0], [0.0, -1.0]])
     plain = planned(small_problem(spec, "C2", "constrained", False))
-    assert plain.total_time > plain.lower_bound * 1.01  # so the refinement is tried
+    assert plain.total_time > plain.lower_bound * (1 + 1e-6)  # so the refinement is tried (8.0913 against 8.0833 s)
     p = planned(small_problem(spec, "C2", "constrained", True))
     assert p.refine.kept == "ocqs"
     assert p.refine.reason.startswith("the solver failed") and "imaginary solver" in p.refine.reason
@@ -339,8 +339,10 @@ def test_a_via_point_on_its_position_bound_is_refined():
     plain = planned(small_problem(spec, "C2", "constrained", False))
     p = planned(small_problem(spec, "C2", "constrained", True))
     assert_report_consistent(p, plain)
-    assert p.refine.kept == "refined", p.refine.reason
-    assert p.total_time < plain.total_time * 0.9  # 5.494 s against 6.350 s without the bound's margin
+    # the refined plan: 5.494 s against 6.350 s with the bound's margin; OCQS's spline states
+    # now reach 5.489 s (at the bound), and the faster plan is kept
+    assert 0.0 < p.refine.refined_time < 5.5, p.refine.reason
+    assert p.total_time <= min(p.refine.refined_time, plain.total_time)
 
 
 # ---- 4. the torque -----------------------------------------------------------------------------

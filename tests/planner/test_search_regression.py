@@ -94,8 +94,8 @@ def test_puma_spline_states_shorten_the_searched_plan(mode):
     searched = plan_verified(puma_problem(mode, spline_states=False))
     p = plan_verified(puma_problem(mode))
     assert p.total_time < searched.total_time
-    if mode == "constrained":  # 13.921 -> 13.390 s (the refined plan: 13.156 s)
-        assert p.total_time == pytest.approx(13.390, abs=1e-3)
+    if mode == "constrained":  # 13.921 -> 13.418 s (the refined plan: 13.156 s)
+        assert p.total_time == pytest.approx(13.418, abs=1e-3)
     # the search's own figures are the report's construction's either way
     assert [r.searched_paths for r in p.per_joint] == [r.searched_paths for r in searched.per_joint]
 

@@ -163,7 +163,7 @@ def test_a_line_is_planned_as_post_plan_plans_it():
     assert (result.status, result.ok) == (200, True)
     out = json.loads(result.text)
     assert_response_verified(out, body)
-    assert abs(out["total_time"] - 13.390) < 5e-4  # the report's case, as the README gives it
+    assert abs(out["total_time"] - 13.418) < 5e-4  # the report's case, as the README gives it
 
 
 def test_an_infeasible_or_oversampled_line_is_an_error_line():

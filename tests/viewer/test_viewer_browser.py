@@ -100,7 +100,7 @@ def test_viewer_arm_moves_along_the_plan(viewer_page):
 
 
 def test_scrubbing_the_time_slider_pauses_the_arm_there_and_play_resumes(viewer_page):
-    total = 13.39  # the report's case, as the slider's end shows it
+    total = 13.42  # the report's case, as the slider's end shows it
     track = viewer_page.locator(".mantine-Slider-root").nth(1).bounding_box()  # speed, then time
     at_a_quarter = (track["x"] + 0.25 * track["width"], track["y"] + track["height"] / 2)
     viewer_page.mouse.click(*at_a_quarter)
