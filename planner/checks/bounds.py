@@ -125,6 +125,15 @@ def va_lower_bound_moving(via: np.ndarray, vlim, alim, v_start, v_end, excursion
         if len(e) < 2:
             e = np.array([via[0, j], via[-1, j]])
         s = slack[j]
+        # a first (last) reversal within the tolerance of a moving start (end): the extreme
+        # beyond it may be the start (end) itself, where the joint moves, so it gives no
+        # zero-velocity instant; the reversal is dropped (the stretch from the start runs on
+        # to the next one). Found by a test: 0 -> 1e-12 -> -1 from v0 = -0.5 was bounded at
+        # 3.207 s against a verified 1.625 s plan.
+        while len(e) > 2 and v0 != 0.0 and abs(e[1] - e[0]) <= s:
+            e = np.concatenate([e[:1], e[2:]])
+        while len(e) > 2 and v1 != 0.0 and abs(e[-1] - e[-2]) <= s:
+            e = np.concatenate([e[:-2], e[-1:]])
         if len(e) == 2:  # one monotone move, or none: start state to end state
             D = e[1] - e[0]
             w = s + V * (tau0 + tau1)
@@ -266,22 +275,29 @@ def window_time(x, V, A, start_rest: bool, end_rest: bool, slack: float) -> floa
     """A lower bound on the time one joint takes from its pass of x[0] to its pass of x[-1]
     through the values x in order (C1 limits V, A; docs/ALGORITHM.md, "Synchronised bound"):
     at the window's edges the speed is free up to V unless the plan starts or ends there (at
-    rest); between the reversals inside, each stretch is rest to rest. ``slack``: twice the
-    verifier's via tolerance (stretches shortened by it, reversals filtered at it)."""
+    rest); between the reversals inside, each stretch is rest to rest, except next to a first
+    (last) stretch within ``slack`` at a free edge, whose reversal's extreme may be the edge
+    itself. ``slack``: twice the verifier's via tolerance (stretches shortened by it,
+    reversals filtered at it)."""
     e = turning_values(x, slack)
-    d = np.maximum(np.abs(np.diff(e)) - slack, 0.0)
+    raw = np.abs(np.diff(e))
+    d = np.maximum(raw - slack, 0.0)
     m = len(d)
     if m == 0:
         return 0.0
-    if m == 1:
-        if start_rest and end_rest:
-            return float(rest_to_rest_time(d[0], V, A))
-        if start_rest or end_rest:
-            return float(edge_time(d[0], V, A))
-        return float(d[0] / V)
-    first = rest_to_rest_time(d[0], V, A) if start_rest else edge_time(d[0], V, A)
-    last = rest_to_rest_time(d[-1], V, A) if end_rest else edge_time(d[-1], V, A)
-    return float(first + last + rest_to_rest_time(d[1:-1], V, A).sum())
+    free0 = m >= 2 and not start_rest and raw[0] <= slack
+    free1 = m >= 2 and not end_rest and raw[-1] <= slack
+    total = 0.0
+    for k in range(m):
+        z0 = (not (k == 1 and free0)) if k > 0 else start_rest  # a zero-velocity instant there
+        z1 = (not (k == m - 2 and free1)) if k < m - 1 else end_rest
+        if z0 and z1:
+            total += float(rest_to_rest_time(d[k], V, A))
+        elif z0 or z1:
+            total += float(edge_time(d[k], V, A))
+        else:
+            total += float(d[k] / V)
+    return total
 
 
 def windows(n: int, turning_rows, span: int = 12) -> list[tuple[int, int]]:
@@ -375,11 +391,15 @@ def _window_stretches(x, wa, wb, slack, n):
             continue
         m += 1
         e[m] = ext if abs(x[b] - ext) <= slack else x[b]
+        # a first (last) stretch within the tolerance at a free edge: the extreme beyond its
+        # reversal may be the edge itself, moving, so the next stretch starts (ends) free
+        free0 = a != 0 and m >= 2 and abs(e[1] - e[0]) <= slack
+        free1 = b != n - 1 and m >= 2 and abs(e[m] - e[m - 1]) <= slack
         for k in range(m):
             r0 = (a == 0) if k == 0 else False  # the plan's start: at rest with a = 0
             r1 = (b == n - 1) if k == m - 1 else False
-            z0 = True if k > 0 else r0  # a zero-velocity instant at this end
-            z1 = True if k < m - 1 else r1
+            z0 = (not (k == 1 and free0)) if k > 0 else r0  # a zero-velocity instant at this end
+            z1 = (not (k == m - 2 and free1)) if k < m - 1 else r1
             win[c] = w
             dist[c] = max(abs(e[k + 1] - e[k]) - slack, 0.0)
             kind[c] = (0 if z0 else 1) + (0 if z1 else 1)
@@ -900,6 +920,11 @@ def _wtime(m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, so, eo,
     [avlo, avhi] x [aalo, aahi] and at via b in [bvlo, bvhi] x [balo, bahi]. An end not
     open (``so``, ``eo``) is a plan end at rest, its stretch counted in ``mid``."""
     if m >= 2:
+        # a first (last) reversal within the tolerance of an open window edge: the extreme
+        # that gives the zero-velocity instant may be the edge itself, moving (then neither the
+        # edge piece nor the rest there holds): nothing is claimed
+        if (so and dF <= 0.0) or (eo and dL <= 0.0):
+            return 0.0
         t = mid
         if so:  # along the first stretch
             if sF > 0:
@@ -922,11 +947,14 @@ def _wtime(m, mid, dF, sF, dL, sL, Dc, slack, rrF, rrL, rr1, so, eo,
     if np.isfinite(J) and Dc - slack > 0.0:  # C2: the velocity's peak, interior or at an end
         t = max(t, _monotone_c2(Dc - slack, u0, u1, q0, q1, w0, w1, r0, r1, V, A, J, t))
     # moving away at one end: stop first, then the travel (to the other end: at rest when it
-    # is a closed plan end, else free); moving towards a closed end at rest: brake
-    if so and u1 <= 0.0:
+    # is a closed plan end, else free), when the other end lies strictly ahead (with the
+    # displacement within the tolerance of 0 the window can take no time at all: both ends
+    # in one state); moving towards a closed end at rest: brake
+    ahead = Dc - slack > 0.0
+    if so and u1 <= 0.0 and ahead:
         tb, xb = _brake(-u1, -q1, A, J)
         t = max(t, tb + (_reach(dF + xb, 0.0, V, A) if eo else _stretch(dF + xb, V, A, J, 1)))
-    if eo and w1 <= 0.0:
+    if eo and w1 <= 0.0 and ahead:
         tb, xb = _brake(-w1, -r1, A, J)
         t = max(t, tb + (_reach(dF + xb, 0.0, V, A) if so else _stretch(dF + xb, V, A, J, 1)))
     if so and not eo and u0 >= 0.0:

@@ -279,3 +279,42 @@ def test_a_state_below_the_plans_time_resolution_is_a_422_naming_it():
     resp = plan_request(req)
     assert resp.report.checks.ok, resp.report.checks.violations
     assert_pieces_verified(resp.model_dump(mode="json"), req)
+
+
+# ---- a reversal within the via tolerance of a moving end (docs/ALGORITHM.md, "Lower bound") ------
+
+def _moving_case(via, v0, v1, continuity, V=None, A=None):
+    N = len(via[0])
+    V = [1.0] * N if V is None else V
+    A = [1.0] * N if A is None else A
+    body = {"robot": None, "via_points": via, "continuity": continuity, "sample_rate": 0,
+            "limits": {"velocity": V, "acceleration": A, "jerk": [10.0] * N,
+                       "position": {"lower": [-3.0] * N, "upper": [3.0] * N}},
+            "start_state": {"velocity": v0}, "end_state": {"velocity": v1}}
+    req = PlanRequest.model_validate(body)
+    resp = plan_request(req)
+    assert resp.report.checks.ok, resp.report.checks.violations
+    assert_pieces_verified(resp.model_dump(mode="json"), req)
+    return resp
+
+
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+def test_a_reversal_within_the_tolerance_of_a_moving_start_gives_no_stop(continuity):
+    # 0 -> 1e-12 -> -1 from v0 = -0.5: the plan runs straight down (1.625 s in C1), while the
+    # bounds took the 1e-12 reversal as a stop and claimed 3.207 s
+    resp = _moving_case([[0.0], [1e-12], [-1.0]], [-0.5], [0.0], continuity)
+    assert resp.report.lower_bound <= resp.total_time
+    if continuity == "C1":
+        assert resp.total_time == pytest.approx(1.625, abs=1e-6)
+        assert resp.report.lower_bound == pytest.approx(1.625, rel=1e-6)  # still tight
+
+
+def test_a_window_that_can_take_no_time_claims_none():
+    # found by the slow random boundary states: joint 2 passes 0 then 1.6e-82 (within its
+    # tolerance) and joint 3 ends moving at its via value; a plan that passes the last two
+    # via-points at one instant takes 2.0 s, the coupled windows claimed 2.055 s (joint 3's
+    # last window "stops first", as if its end lay ahead)
+    resp = _moving_case([[0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [0.0, 1.5571987252187962e-82, 0.0]],
+                        [0.0, 0.0, 0.0], [0.0, 0.0, -0.5], "C1", V=[1.0, 2.0, 0.5], A=[2.0, 1.0, 3.0])
+    assert resp.total_time == pytest.approx(2.0, abs=1e-9)
+    assert resp.report.lower_bound <= resp.total_time
