@@ -43,7 +43,7 @@ def test_every_example_is_numbered_and_says_what_it_shows():
 
 def test_01_plans_the_report_case_verified():
     out = run(example("01"))
-    assert re.search(r"total time\s+13\.92\d s", out), out
+    assert re.search(r"total time\s+13\.418 s", out), out
     assert "verified     True" in out
 
 
@@ -58,7 +58,7 @@ def test_02_c2_and_refine_are_verified_and_refine_is_never_slower():
 def test_03_calls_a_running_service():
     with running_service(viewer=False, example=False) as (base, _health):
         out = run(example("03"), OCQS_URL=base)
-    assert re.search(r"plan [0-9a-f]{8}: 13\.92\d s, lower bound 12\.885 s, verified True", out), out
+    assert re.search(r"plan [0-9a-f]{8}: 13\.418 s, lower bound 12\.885 s, verified True", out), out
     assert "read back: True" in out
 
 
