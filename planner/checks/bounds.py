@@ -1085,7 +1085,7 @@ def _default_grid(n: int, c2: bool) -> tuple[int, int]:
     """(velocity, acceleration) intervals per joint: fine for short programs, coarse for long
     ones, so that the bound stays a small part of the plan's compute (any grid is valid)."""
     if n <= 10:
-        return (48, 3) if c2 else (24, 1)
+        return (128, 3) if c2 else (24, 1)  # C2: 48 x 3 gave 15.302 s on the report's case, 128 x 3 15.362 s
     if n <= 24:
         return (16, 3) if c2 else (16, 1)
     return (8, 1) if n <= 64 else (4, 1)

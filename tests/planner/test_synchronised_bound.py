@@ -64,13 +64,14 @@ def test_the_report_case_is_bounded_at_12_88_s_and_the_refined_plan_within_1_022
     assert p.gap <= 1.022
 
 
-def test_the_report_case_in_c2_is_bounded_at_15_30_s_and_the_refined_plan_within_1_049():
-    """Not yet the issue's 1.045 (the bound would need 15.355 s): docs/ALGORITHM.md."""
+def test_the_report_case_in_c2_is_bounded_at_15_36_s_and_the_refined_plan_within_1_045():
+    """The issue's 1.045 (the bound needs 15.355 s; 128 x 3 boxes up to 10 via-points give
+    15.362 s): docs/ALGORITHM.md."""
     p = plan_verified(puma_problem(continuity="C2", refine=True))
-    assert 15.30 <= p.lower_bound_synchronised <= 16.032
+    assert 15.355 <= p.lower_bound_synchronised <= 16.032
     assert p.lower_bound == p.lower_bound_synchronised
     assert p.total_time == pytest.approx(REFINED_C2, abs=2e-3)
-    assert p.gap <= 1.049
+    assert p.gap <= 1.045
 
 
 def test_unconstrained_mode_has_no_synchronised_bound():
