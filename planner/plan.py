@@ -272,7 +272,18 @@ def plan(problem: Problem) -> Plan:
         lim = inner.limits
         scales = Scales.of(inner, stop_and_go_time(inner.via_points, lim.velocity, lim.acceleration, lim.jerk))
         work = inner if scales.identity else scales.problem(inner)
-        return _judged(_plan_within_resolution(work, t_start), scales, problem, t_start)
+        result = _judged(_plan_within_resolution(work, t_start), scales, problem, t_start)
+        if not result.verification.ok and problem.search.enabled and problem.search.spline_states:
+            # the spline states go beyond the report: a plan of theirs that the verifier
+            # refuses gives way to the report's construction (docs/ALGORITHM.md, "Spline
+            # states"; found: an hour-long C2 connection from a spline state that missed its
+            # end by 1.2e-8 of the joint's range)
+            plain = plan(replace(problem, search=replace(problem.search, spline_states=False)))
+            if plain.verification.ok:
+                plain.notes.append("planned with the report's construction: the plan from the spline states did "
+                                   f"not pass the verifier ({'; '.join(result.verification.violations[:2])})")
+                return plain
+        return result
     except InfeasibleProblem as exc:
         # a moving boundary state with no connection to the rest (it cannot brake, or keep
         # its velocity limit, or stay within the bounds): the state is what is refused

@@ -314,6 +314,17 @@ def test_generated_problem_plans_the_same_time_in_rad_and_deg(seed):
     run_units(sg.generate(seed, sg.FAST), ("fast", seed))
 
 
+def test_a_plan_from_the_spline_states_the_verifier_refuses_gives_way_to_the_reports_construction():
+    # found by the slow generated problems (seed 3138, C2, 4 via-points over an hour): a
+    # connection from a spline state ended 7.9e-11 rad (1.2e-8 of the joint's range) off its
+    # target; the plan is now the report's construction's, verified, and says so
+    case = sg.generate(3138, sg.FULL)
+    run(case, ("full", 3138))
+    p = plan(case.problem())
+    assert p.verification.ok, p.verification.violations
+    assert any("report's construction" in n for n in p.notes), p.notes
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", SLOW_SEEDS)
 def test_many_generated_problems(seed):
