@@ -155,6 +155,7 @@ def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, s
         return []
     ends = tuple(np.zeros(problem.N) if st is None or st[0] is None else np.asarray(st[0], float)
                  for st in (fitter.start, fitter.end))
+
     def total_of(p: PairSet) -> float:  # C2: ranked by the minimum durations alone (half the cost)
         if order is c2:
             return c2.shortest_total(p, V, A, J, mode)
@@ -179,8 +180,8 @@ def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search
     if not states:
         return searched
     best = states[0]
-    scaled = [state_pairs(fitter.via, np.clip(best.v_start * f, -(1 - 1e-3) * V, (1 - 1e-3) * V), 0.0 * best.v_start)
-              for f in C1_VELOCITY_SCALES]
+    scaled = [state_pairs(fitter.via, np.clip(best.v_start * f, -(1 - 1e-3) * V, (1 - 1e-3) * V),
+                          np.zeros_like(best.v_start)) for f in C1_VELOCITY_SCALES]
     chosen = select_pairs(best, [searched], V, A, J, search_mode,
                           extra=states[1:1 + SPLINE_EXTRAS_C1] + [fitter.stops] + scaled, connections=C1_CONNECTIONS,
                           slowdowns=())

@@ -73,8 +73,8 @@ def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=
     ``ends`` = (v_start, v_end), (N,) each), with the velocity within V and the acceleration
     within A and, where it drives the velocity towards V, within what the jerk limit can
     still turn before V (a state beyond that has no jerk-limited connection). None when the
-    instants are not increasing. See docs/ALGORITHM.md, "C2 mode": the states of a spline
-    along a plausible timing are what the pair selection starts from."""
+    instants are not increasing. See docs/ALGORITHM.md, "Spline states": the states of a
+    spline along a plausible timing are what the pair selection starts from."""
     via = np.asarray(via, float)
     n, N = via.shape
     V, A, J = (np.broadcast_to(np.asarray(x, float), (N,)) for x in (vlim, alim, jlim))
@@ -193,6 +193,8 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
     (PairSets, (n, N) each), beginning with ``start``, the stretches timed with
     ``connections`` (C2's by default)."""
     min_time, duration = connections.min_time, connections.duration
+    # a bound that is the minimum durations themselves (C1) is not computed twice
+    first_tier = 1 if connections.below is connections.min_time else 0
     n, N = start.dA.shape
     sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in slowdowns] + list(extra)
     rows = [_rows(s) for s in sets]
@@ -295,7 +297,7 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                     if c is not cur[k][j]:
                         lo = cost_below(c)
                         if lo < floor:
-                            heap.append((lo, 0, c.src))
+                            heap.append((lo, first_tier, c.src))
                 heapq.heapify(heap)
                 best = None
                 while heap:
