@@ -191,7 +191,9 @@ async def app_with_client(**settings):
             yield app, client
 
 
-async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
+async def wait_for_health(c: httpx.AsyncClient, tasks: list[asyncio.Task] = (), **want) -> dict:
+    """Poll /health until it reports ``want``; ``tasks`` (the requests in flight) are described
+    when it never does: a request that ended early says how."""
     # bounded: 60 s (a loaded machine can take seconds to bring a request to the queue; the
     # wait ends as soon as /health says so)
     deadline = time.monotonic() + 60.0
@@ -200,5 +202,14 @@ async def wait_for_health(c: httpx.AsyncClient, **want) -> dict:
         if all(h[k] == v for k, v in want.items()):
             return h
         if time.monotonic() > deadline:
-            raise AssertionError(f"/health never reported {want}: {h}")
+            raise AssertionError(f"/health never reported {want}: {h}; requests: {[_told(t) for t in tasks]}")
         await asyncio.sleep(0.01)
+
+
+def _told(task: asyncio.Task) -> str:
+    if not task.done():
+        return "in flight"
+    if task.exception() is not None:
+        return f"raised {task.exception()!r}"
+    r = task.result()
+    return f"{r.status_code} {r.text[:200]}"

@@ -351,7 +351,7 @@ def gated_planning(monkeypatch):
     real_plan = planning.plan
 
     def gated(problem):
-        assert gate.wait(30), "the test never opened the gate"
+        assert gate.wait(150), "the test never opened the gate"
         return real_plan(problem)
 
     monkeypatch.setattr(planning, "plan", gated)
@@ -377,7 +377,7 @@ async def test_health_answers_while_a_plan_is_computing(gated_planning):
 async def test_a_burst_waits_for_the_planning_thread_instead_of_failing(gated_planning):
     async with app_client(planning_pool="threads", planning_workers=1, plan_time_budget=10) as c:
         posts = [asyncio.create_task(c.post("/plan", json=quick())) for _ in range(6)]
-        await wait_for_health(c, plans_running=1, plans_waiting=5)
+        await wait_for_health(c, tasks=posts, plans_running=1, plans_waiting=5)
         gated_planning.set()
         codes = [r.status_code for r in await asyncio.gather(*posts)]
         assert codes == [200] * 6
@@ -386,9 +386,12 @@ async def test_a_burst_waits_for_the_planning_thread_instead_of_failing(gated_pl
 @pytest.mark.anyio
 async def test_a_full_queue_is_503_at_once(gated_planning):
     async with app_client(planning_pool="threads", planning_workers=1, max_queued_plans=1) as c:
+        # one at a time, each seen where it should be before the next is sent (sent together,
+        # the two were once never seen in place at the same instant on a loaded machine)
         first = asyncio.create_task(c.post("/plan", json=quick()))
+        await wait_for_health(c, tasks=[first], plans_running=1)
         second = asyncio.create_task(c.post("/plan", json=quick()))
-        await wait_for_health(c, plans_running=1, plans_waiting=1)
+        await wait_for_health(c, tasks=[first, second], plans_running=1, plans_waiting=1)
         third = await c.post("/plan", json=quick())
         assert third.status_code == 503
         assert "waiting" in third.json()["detail"]
