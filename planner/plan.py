@@ -405,12 +405,65 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     user = problem
     problem = work
     lim = problem.limits
-    cont = CONTINUITY[problem.continuity]
-    notes: list[str] = []
     V, A, J = lim.velocity, lim.acceleration, lim.jerk
     via, index, keep = _merge_repeated(problem.via_points)
     if len(via) < 2:
         raise InvalidProblem("all via-points are the same: there is no motion to plan", field="via_points")
+    limits = (V, A, J)
+    built = _construct(problem, via, keep, index, limits, [])
+    lb_joint, lb_sync, lb = bounds_of(user)  # the user's limits (the planner's are never above them)
+    lowering = problem.dynamics and problem.dynamics_method == "joint" and built.dynamics.iterations > 0
+
+    def refined_from(b: _Built):  # towards the optimum from OCQS's plan; the better verified plan is kept
+        return refine_plan(problem, via, keep, index, b.traj, problem_dynamics(problem) if problem.dynamics else None,
+                           lower_bound=lb, started=t_start)
+
+    built.traj.via_times = built.traj.via_times[:, index]  # repeated via-points share an instant
+    traj, refined = built.traj, None
+    if problem.refine:
+        traj, refined = refined_from(built)
+    # The lowered constructions (method "joint"): with the refinement only when it did not
+    # improve on the plan it started from (its torque is in its own program: a faster OCQS
+    # start rarely changes its answer, and costs as much again).
+    if lowering and (refined is None or refined.kept != "refined"):
+        lowered = _lowered_candidates(problem, via, keep, index, limits, built)
+        if lowered is not built:
+            built = lowered
+            built.traj.via_times = built.traj.via_times[:, index]
+            traj, refined = (built.traj, None) if not problem.refine else refined_from(built)
+    pairs, stats, timing, dyn_report = built.pairs, built.stats, built.timing, built.dynamics
+    intervals, assumed, notes = built.intervals, built.assumed, built.notes
+    check = None  # judged in the user's units and numbers (_judged)
+    rows = _table(stats, pairs, timing, assumed, problem.N)
+    ms = (time.perf_counter() - t_start) * 1e3
+    return Plan(user, traj, check, rows, lb, lb_joint, intervals, ms, notes, dynamics=dyn_report,
+                refine=refined)
+
+
+@dataclass
+class _Built:
+    """One OCQS construction under given limits, with its dynamic scaling when asked for."""
+
+    pairs: PairSet
+    stats: SearchStats
+    timing: Timing
+    conns: object
+    traj: Trajectory
+    dynamics: DynamicsReport | None
+    intervals: np.ndarray
+    assumed: float
+    notes: list[str]
+
+
+def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: list[str],
+               lowered: bool = False) -> _Built:
+    """Sections III.1-III.6 (and III.7 with the dynamics) under the velocity, acceleration and
+    jerk limits ``limits``: the joints' own, or ``lowered`` ones (:func:`_lowered_candidates`,
+    whose III.7 is the per-joint rule's alone)."""
+    lim = problem.limits
+    cont = CONTINUITY[problem.continuity]
+    V, A, J = limits
+    notes = list(notes)
     if problem.intervals is not None:
         intervals = problem.intervals[keep[1:]]
         assumed = float(problem.intervals.sum())
@@ -472,26 +525,58 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
             p, tm, cs = compensate(cont.connections, f, p, problem.mode)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
-        def valid(traj):  # the verifier on a candidate plan, with the repeated via-points
-            return verify(replace(traj, via_times=traj.via_times[:, index]), problem).ok
+        def valid(traj):
+            return _valid(traj, index, problem)
 
         (pairs, timing, conns, traj), dyn_report = torque_scaling(
             dyn, lim.torque, problem.torque_rate, pairs, rebuild, problem.joint_names,
-            (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method, valid)
+            (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method, valid, others=not lowered)
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
-    traj.via_times = traj.via_times[:, index]  # repeated via-points share an instant
-    lb_joint, lb_sync, lb = bounds_of(user)  # the user's limits (the planner's are never above them)
-    refined = None
-    if problem.refine:  # towards the optimum from OCQS's plan; the better verified plan is kept
-        traj, refined = refine_plan(problem, via, keep, index, traj,
-                                    problem_dynamics(problem) if problem.dynamics else None, lower_bound=lb,
-                                    started=t_start)
-    check = None  # judged in the user's units and numbers (_judged)
-    rows = _table(stats, pairs, timing, assumed, problem.N)
-    ms = (time.perf_counter() - t_start) * 1e3
-    return Plan(user, traj, check, rows, lb, lb_joint, intervals, ms, notes, dynamics=dyn_report,
-                refine=refined)
+    return _Built(pairs, stats, timing, conns, traj, dyn_report, intervals, assumed, notes)
+
+
+# Method "joint": the construction again under lowered acceleration (and jerk) limits of the
+# joints whose torque the unscaled plan exceeds, A_j / K_j^e (J_j / K_j^(3e/2)) for these e
+# (docs/ALGORITHM.md, "Dynamics (III.7)": lowered limits).
+LOWERED_EXPONENTS = (2.0, 1.0)
+
+
+def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built) -> _Built:
+    """The fastest verified of ``built`` and the constructions under lowered limits, each
+    with its own dynamic scaling; the report names them all (``candidates``)."""
+    V, A, J = limits
+    rep = built.dynamics
+    K = np.maximum(np.asarray(rep.joint_scales, float), 1.0)
+    if not (K > 1.0).any():
+        return built
+    best = built
+    times = dict(rep.candidates)
+    # never below the boundary states' accelerations (a moving start or end keeps its own)
+    ends = [np.abs(np.asarray(a, float)) / A for a in (problem.start_acceleration, problem.end_acceleration)
+            if a is not None]
+    floor = np.minimum(np.max(ends, axis=0), 1.0) if ends else 0.0
+    for e in LOWERED_EXPONENTS:
+        f = np.maximum(K ** -e, floor)
+        name = f"lowered {e:g}"
+        try:
+            cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, lowered=True)
+        except InfeasibleProblem:  # a gravity the lowered plan's path cannot hold: the others remain
+            continue
+        times[name] = cand.traj.total_time
+        if cand.traj.total_time < best.traj.total_time and _valid(cand.traj, index, problem):
+            cand.dynamics.lowered_acceleration = f.tolist()
+            best = cand
+    best.dynamics.candidates = times
+    best.dynamics.unscaled_time = rep.unscaled_time  # the joints' own limits' plan, as without them
+    best.dynamics.global_scale, best.dynamics.global_time = rep.global_scale, rep.global_time
+    best.dynamics.joint_scales = rep.joint_scales
+    return best
+
+
+def _valid(traj: Trajectory, index, problem: Problem) -> bool:
+    """The verifier on a candidate plan, with the repeated via-points."""
+    return verify(replace(traj, via_times=traj.via_times[:, index]), problem).ok
 
 
 def _table(stats: SearchStats, pairs: PairSet, timing: Timing, assumed: float, N: int) -> list[JointReport]:

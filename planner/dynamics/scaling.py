@@ -81,6 +81,11 @@ class DynamicsReport:
                                             "builds all three and keeps the fastest whose torque holds); the "
                                             "method's name when the torque held without scaling")
     candidates: dict[str, float] = Field(default_factory=dict, description="total time of every plan built (s)")
+    joint_scales: list[float] = Field(default_factory=list, description="per joint, the factor K* a global time "
+                                      "scaling of the unscaled plan would need for that joint's torque")
+    lowered_acceleration: list[float] | None = Field(None, description="method 'joint': per joint, the factor of "
+                                                     "its acceleration limit the kept plan was constructed under "
+                                                     "(jerk: that factor to the power 1.5); none: the joints' own")
 
 
 def scale_pairs(pairs: PairSet, factors: np.ndarray) -> PairSet:
@@ -135,16 +140,24 @@ class _Limits:
 
 
 def _torque(dyn, traj, tau_lim, rate, joint_names):
-    from .torque import required_scale
+    from .torque import required_scale  # Pinocchio: only with the dynamics
 
     t, tau = dyn.profile(traj, rate)
-    c = dyn.fixed(traj.evaluate(t, 0), traj.evaluate(t, 1)) if np.any(dyn.model.friction) else \
-        dyn.gravity(traj.evaluate(t, 0))
+    # Eq. (54)'s fixed part (gravity, Coulomb friction) only where some torque is over its
+    # limit: elsewhere every factor is 1 whatever c is (tau <= L is tau - c <= L - c, and
+    # -L <= tau is c - tau <= L + c: the ratios of eq. 56 are at most 1),
+    # and 0 stands in for it. A pose whose gravity reaches a limit is refused once a sample
+    # there needs scaling, i.e. once slowing the plan there is what is asked of it.
+    c = np.zeros_like(tau)
+    over = np.flatnonzero((np.abs(tau) > np.asarray(tau_lim, float)).any(axis=1))
+    if over.size:
+        q = traj.evaluate(t[over], 0)
+        c[over] = dyn.fixed(q, traj.evaluate(t[over], 1)) if np.any(dyn.model.friction) else dyn.gravity(q)
     return t, tau, c, required_scale(tau, c, tau_lim, joint_names)
 
 
 def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuild, joint_names, limits=None,
-                   method: str = "report", valid=None):
+                   method: str = "report", valid=None, others: bool = True):
     """Scale pairs and connections until the torque holds at every sample.
 
     ``rebuild(pairs, (V, A, J))`` returns (pairs, timing, conns, trajectory) for scaled
@@ -153,29 +166,37 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     docstring). ``valid(trajectory)``: whether a plan passes the verifier (every limit, the
     via-points, the continuity); method "joint" keeps a plan other than the report's only
     if it does (the compensation with per-joint limits is not valid by construction in C2: a
-    connection's acceleration limit lowered below its ends' accelerations). Returns the final
+    connection's acceleration limit lowered below its ends' accelerations). Without
+    ``others`` (method "joint" only) the report's and the global plans are not built: the
+    per-joint plans alone, InfeasibleProblem when none holds. Returns the final
     (pairs, timing, conns, trajectory) and a :class:`DynamicsReport`.
     """
     valid = valid or (lambda traj: True)
     n = pairs.dA.shape[0]
     lim = _Limits(limits, n)
     failure = None
-    try:
-        out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
-        rep.candidates = {"report": rep.final_time}
-    except InfeasibleProblem as exc:
-        # the report's slowed path passes a pose whose gravity (and Coulomb friction) reaches
-        # a limit; the global and the per-joint plans may still hold
-        if method == "report":
-            raise
-        failure, out, rep = exc, None, _unscaled(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+    if not others:
+        failure = InfeasibleProblem("the per-joint plans alone were asked for, and none holds the torque")
+        out, rep = _unscaled(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+        if rep.iterations > 0:  # the unscaled plan is not one of the candidates
+            out = None
+    else:
+        try:
+            out, rep = _report_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)
+            rep.candidates = {"report": rep.final_time}
+        except InfeasibleProblem as exc:
+            # the report's slowed path passes a pose whose gravity (and Coulomb friction) reaches
+            # a limit; the global and the per-joint plans may still hold
+            if method == "report":
+                raise
+            failure, (out, rep) = exc, (None, _unscaled(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)[1])
     rep.method = rep.kept = method
     if method == "report" or rep.iterations == 0:  # the report's plan, or the unscaled one (the torque held)
         rep.candidates = {method: rep.final_time}
         return out, rep
     # (time, name, plan, rounds, scaled segments): the report's, the global, the per-joint ones
     found = [] if out is None else [(out[3].total_time, "report", out, None, None)]
-    if not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
+    if others and not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
         f = rep.global_scale * (1 + MARGIN)
         g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
         rep.candidates["global"] = g[3].total_time
@@ -205,7 +226,7 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     rep.kept = kept
     rep.final_time = best[3].total_time
     _, tau, _, _ = _torque(dyn, best[3], tau_lim, rate, joint_names)
-    rep.max_ratio = (np.abs(tau).max(axis=0) / tau_lim).tolist() if len(tau) else [0.0] * len(tau_lim)
+    rep.max_ratio = _ratios(tau, tau_lim)
     return best, rep
 
 
@@ -216,12 +237,26 @@ def _holds(dyn, traj, tau_lim, rate, joint_names) -> bool:
         return False
 
 
-def _unscaled(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits) -> DynamicsReport:
-    """The report of the unscaled plan alone (its time and its global factor)."""
-    traj = rebuild(pairs, lim.scaled(np.ones(pairs.dA.shape[0] - 1)))[3]
+def _unscaled(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits):
+    """The unscaled plan and its report alone (its time and its global factor)."""
+    out = rebuild(pairs, lim.scaled(np.ones(pairs.dA.shape[0] - 1)))
+    traj = out[3]
     t, tau, _, rs = _torque(dyn, traj, tau_lim, rate, joint_names)
-    return DynamicsReport(iterations=int(rs.overall > 1.0), unscaled_time=traj.total_time, global_scale=rs.overall,
-                          global_time=traj.total_time * rs.overall, final_time=traj.total_time)
+    return out, DynamicsReport(iterations=int(rs.overall > 1.0), unscaled_time=traj.total_time,
+                               global_scale=rs.overall, global_time=traj.total_time * rs.overall,
+                               final_time=traj.total_time, joint_scales=_joint_scales(rs, pairs.dA.shape[1]),
+                               max_ratio=_ratios(tau, tau_lim))
+
+
+def _ratios(tau, tau_lim) -> list[float]:
+    from .torque import torque_ratios  # Pinocchio: only with the dynamics
+
+    return torque_ratios(tau, tau_lim).tolist()
+
+
+def _joint_scales(rs, N: int) -> list[float]:
+    """Per joint, the largest factor K* over the samples (1 with no samples)."""
+    return rs.factors.max(axis=0).tolist() if len(rs.factors) else [1.0] * N
 
 
 def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim: _Limits):
@@ -237,8 +272,9 @@ def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, li
         if it == 0:
             rep.unscaled_time = traj.total_time
             rep.global_scale = rs.overall
+            rep.joint_scales = _joint_scales(rs, N)
             rep.global_time = traj.total_time * rs.overall
-        rep.max_ratio = (np.abs(tau).max(axis=0) / tau_lim).tolist() if len(t) else [0.0] * N
+        rep.max_ratio = _ratios(tau, tau_lim)
         if rs.overall <= 1.0:
             break
         if it == MAX_ITERATIONS:
@@ -322,10 +358,15 @@ def _joint_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim
             return None
         ss, jj = np.nonzero(rs.factors > 1.0)
         q, qdd = traj.evaluate(t[ss], 0), traj.evaluate(t[ss], 2)
-        Mjj = np.array([pin.crba(dyn.model, dyn.data, q[i])[j, j] for i, j in enumerate(jj)])
+        # row jj[i] of the joint-space inertia matrix at each sample (crba fills the upper triangle)
+        rows = np.empty((len(ss), N))
+        for i, j in enumerate(jj):
+            M = pin.crba(dyn.model, dyn.data, q[i])
+            rows[i, :j], rows[i, j:] = M[:j, j], M[j, j:]
         idx = np.arange(len(ss))
-        g = own_factor(Mjj, qdd[idx, jj], tau[ss, jj], L[jj] / (1 + MARGIN))
-        e = _elements(element_edges(ps, timing), jj, t[ss])
+        g = own_factor(rows[idx, jj], qdd[idx, jj], tau[ss, jj], L[jj] / (1 + MARGIN))
+        edges = element_edges(ps, timing)
+        e = _elements(edges, jj, t[ss])
         k = e // 2
         K = rs.factors[ss, jj]
         mine = g <= K * threshold  # its own inertia: only this joint's element, acceleration only
@@ -335,20 +376,18 @@ def _joint_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim
         np.maximum.at(need_c, (k[conn], jj[conn]), g[conn] * (1 + MARGIN))
         # elsewhere the report's rule for the element holding the sample, for the joints whose
         # acceleration adds to the excess (M_jm qdd_m of its sign) and joint j itself
-        edges = element_edges(ps, timing)
-        for i in np.flatnonzero(~mine):
-            s_, j = ss[i], jj[i]
-            M = pin.crba(dyn.model, dyn.data, q[i])
-            M = np.triu(M) + np.triu(M, 1).T  # crba fills the upper triangle
-            who = np.flatnonzero((np.sign(tau[s_, j]) * M[j] * qdd[i] > 0) | (np.arange(N) == j))
-            f = K[i] * (1 + MARGIN)
-            for m, em in zip(who, _elements(edges, who, np.full(len(who), t[s_]))):
-                km = em // 2
-                need_p[km, m] = max(need_p[km, m], f)
-                if em % 2 == 1:  # a connection: its limits and the pairs on both sides (III.7.2)
-                    need_c[km, m] = max(need_c[km, m], f)
-                    need_v[km, m] = max(need_v[km, m], f)
-                    need_p[km + 1, m] = max(need_p[km + 1, m], f)
+        other = np.flatnonzero(~mine)
+        if other.size:
+            sign = np.sign(tau[ss[other], jj[other]])[:, None]
+            who = (sign * rows[other] * qdd[other] > 0) | (np.arange(N)[None, :] == jj[other][:, None])
+            i_, m = np.nonzero(who)
+            em = _elements(edges, m, t[ss[other[i_]]])
+            km, f = em // 2, K[other[i_]] * (1 + MARGIN)
+            np.maximum.at(need_p, (km, m), f)
+            c_ = em % 2 == 1  # a connection: its limits and the pairs on both sides (III.7.2)
+            np.maximum.at(need_c, (km[c_], m[c_]), f[c_])
+            np.maximum.at(need_v, (km[c_], m[c_]), f[c_])
+            np.maximum.at(need_p, (km[c_] + 1, m[c_]), f[c_])
         pair_scale *= need_p
         lim.fa *= need_c
         lim.fv *= need_v

@@ -51,7 +51,9 @@ MAX_STEPS = 12000  # stretches x steps x joints; a larger problem keeps OCQS's p
 class RefineReport:
     """What the refinement did (``report.refine``, with ``refine: true``)."""
 
-    ocqs_time: float = Field(0.0, description="total time of the OCQS plan it started from (s)")
+    ocqs_time: float = Field(0.0, description="total time of the OCQS plan it started from (s): with the "
+                                              "dynamics, the one under the joints' own limits (docs/ALGORITHM.md, "
+                                              "\"Lowered limits\")")
     refined_time: float = Field(0.0, description="total time of the refined plan, kept or not (s); 0 if none was made")
     gain: float = Field(0.0, description="seconds saved against the OCQS plan (0 when the OCQS plan is kept)")
     compute_ms: float = 0.0

@@ -74,6 +74,35 @@ def test_joint_method_is_verified_and_faster_than_the_reports(limit):
     assert p.total_time == min(d.candidates.values())
 
 
+# TOPP-RA 0.6's time on the same via-points and limits (bench/bench_torque.py: a not-a-knot
+# spline, 1000 grid points; its torque 14 % and 23 % over the limits between them)
+TOPPRA_TIMES = {2.0: 15.957, 1.0: 18.907}
+
+
+@pytest.mark.parametrize("limit", [2.0, 1.0])
+def test_lowered_limits_construct_faster_plans_where_the_torque_binds_hard(limit):
+    # the construction again under joint 1's acceleration limit lowered by its K*^2 or K*:
+    # 16.688 -> 14.667 s at 2 N m, 24.653 -> 20.338 s at 1 N m, verified with the torque
+    p = puma(joint1(limit))
+    d = p.dynamics
+    assert d.lowered_acceleration is not None and d.lowered_acceleration[0] < 1.0
+    assert all(f == 1.0 for f in d.lowered_acceleration[1:])  # joint 1's torque alone was over
+    assert {"lowered 2", "lowered 1"} <= set(d.candidates) and p.total_time == min(d.candidates.values())
+    assert d.joint_scales[0] == pytest.approx(d.global_scale) and d.unscaled_time < p.total_time
+    assert p.total_time < {2.0: 14.7, 1.0: 20.4}[limit]
+    if limit == 2.0:
+        assert p.total_time < TOPPRA_TIMES[limit]
+
+
+def test_with_the_refinement_the_lowered_constructions_wait_for_it_to_fail():
+    body = dict(limits=Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper, joint1(2.0)),
+                robot="puma600", dynamics=True)
+    refined = plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), refine=True, **body))
+    alone = plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), **body))
+    assert refined.refine.kept == "refined" and refined.total_time < alone.total_time
+    assert refined.dynamics.lowered_acceleration is None and "lowered 2" not in refined.dynamics.candidates
+
+
 def test_joint_method_where_joint1s_own_inertia_binds_costs_next_to_nothing():
     # At 4 N m the excess is joint 1's own M_11 qdd_1 in connections with slack: lowering its
     # acceleration there alone keeps the unscaled time (13.921 s; the report's rule 14.075 s)

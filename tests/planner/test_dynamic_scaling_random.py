@@ -1,7 +1,7 @@
 """Random torque-binding problems on the PUMA 600 and the UR5: the per-joint III.7 (the
-default ``dynamics_method``) is verified with its torque at 1 kHz and never slower than the
-report's III.7 on the same problem. A few examples in the default run; thousands with
-``--runslow``.
+default ``dynamics_method``, with its constructions under lowered limits) is verified with
+its torque at 1 kHz and never slower than the report's III.7 on the same problem. A few
+examples in the default run; thousands with ``--runslow``.
 
 Joint 1 of both arms turns about the vertical: no gravity, so its limit can be set anywhere
 below the unscaled plan's peak and some time scaling always holds it. A second joint is
@@ -71,7 +71,9 @@ def check(case, assume=assume):
         assume(False)
     fast = plan_verified(problem(info, via, vaj, continuity, mode, torque))  # verified with the torque
     assert fast.dynamics.method == "joint" and report.dynamics.method == "report"
-    assert fast.dynamics.iterations > 0 or fast.total_time == free.total_time
+    # slowed by rounds of III.7, or constructed under lowered limits, or as fast as without the torque
+    d = fast.dynamics
+    assert d.iterations > 0 or d.lowered_acceleration is not None or fast.total_time == free.total_time
     assert fast.total_time <= report.total_time
     assert max(fast.verification.max_ratio.torque) <= 1.0 + 1e-6
 

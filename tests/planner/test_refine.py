@@ -81,7 +81,13 @@ def assert_report_consistent(p, plain):
     assert isinstance(r, RefineReport)
     RefineReport(**dataclasses.asdict(r))  # its own fields validate again
     assert plain.refine is None
-    assert r.ocqs_time == plain.total_time  # the same deterministic OCQS plan it started from
+    if plain.dynamics is not None and plain.dynamics.lowered_acceleration is not None:
+        # alone, OCQS kept a construction under lowered limits; the refinement started from
+        # the plan under the joints' own limits and, improving on it, needed no other
+        assert r.kept == "refined" and p.dynamics.lowered_acceleration is None
+        assert r.ocqs_time == p.dynamics.final_time >= plain.total_time
+    else:
+        assert r.ocqs_time == plain.total_time  # the same deterministic OCQS plan it started from
     assert r.kept in ("refined", "ocqs")
     assert r.dilation >= 1.0
     assert r.steps == (refine_mod.WINDOW_STEPS if r.solver_status.endswith("windows refined") else refine_mod.STEPS)
