@@ -183,8 +183,7 @@ def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search
     scaled = [state_pairs(fitter.via, np.clip(best.v_start * f, -(1 - 1e-3) * V, (1 - 1e-3) * V),
                           np.zeros_like(best.v_start)) for f in C1_VELOCITY_SCALES]
     chosen = select_pairs(best, [searched], V, A, J, search_mode,
-                          extra=states[1:1 + SPLINE_EXTRAS_C1] + [fitter.stops] + scaled, connections=C1_CONNECTIONS,
-                          slowdowns=())
+                          extra=states[1:1 + SPLINE_EXTRAS_C1] + [fitter.stops] + scaled, connections=C1_CONNECTIONS)
     fastest, fastest_time = searched, np.inf
     for pairs in (searched, chosen):
         try:

@@ -69,18 +69,25 @@ class _Solver:
         # The size of a move is its distance or, when that is smaller, how far the end
         # states alone carry it (a connection back to its own start, d = 0, from v = 2.5
         # and a = 1200 spans 1e-2: solved unscaled it missed by 3e-9, 1.7e-7 V over 6 ms).
-        d = abs(pb - pa)
-        size = max(d, _excursion(va, aa, A, J), _excursion(vb, ab, A, J))
+        # (written out, without max() and calls: _excursion and _estimate, a third of the
+        # cost of a solve beside Ruckig's own)
+        d = pb - pa if pb >= pa else pa - pb
+        JJ = J * J
+        ea = va * va / A + (aa if aa >= 0.0 else -aa) ** 3 / JJ  # _excursion(va, aa, A, J)
+        eb = vb * vb / A + (ab if ab >= 0.0 else -ab) ** 3 / JJ
+        size = d if d >= ea and d >= eb else (ea if ea >= eb else eb)
         s = 1.0 / size if 0.0 < size < SMALL else 1.0
         # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
         # Python enum does not even name): a long connection is solved in a faster time
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
         # and jerks by sigma^3 in that frame, and the profile maps back exactly.
-        est = max(_estimate(d, va, vb, aa, ab, V, A, J), T or 0.0)
+        est = _estimate(d, va, vb, aa, ab, V, A, J)
+        if T and est < T:
+            est = T
         # A short connection is solved in a time frame where it lasts about one unit: of the
         # connections of a 1000-via-point walk estimated at 1e-4 to 1e-3 s, Ruckig failed a
         # third in the caller's frame (and solved every one in that frame on the retry below).
-        sigma = est if 0.0 < est < SHORT else max(1.0, est / LONG)
+        sigma = est if 0.0 < est < SHORT else (est / LONG if est > LONG else 1.0)
         for _ in range(4):
             try:
                 return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full)
@@ -156,7 +163,8 @@ def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
     and jerk limits alone need for the distance, plus what the end states cost. (A cruise
     term such as 2 V / A would be wrong by orders when V is never reached: a 3e-11 move under
     V / A = 1e6 was put in a frame a million times too slow, and Ruckig failed there.)"""
-    return (max(d / V, 2.0 * math.sqrt(d / A), 2.0 * (d / (2.0 * J)) ** (1.0 / 3.0))
+    x, y, z = d / V, 2.0 * math.sqrt(d / A), 2.0 * (d / (2.0 * J)) ** (1.0 / 3.0)
+    return ((x if x >= y and x >= z else (y if y >= z else z))
             + (abs(va) + abs(vb)) / A + (abs(aa) + abs(ab)) / J)
 
 

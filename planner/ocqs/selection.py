@@ -4,11 +4,11 @@ The search of section III.6 judges pairs by the time of their acceleration-limit
 connections. With jerk-limited connections the best pairs differ: a pair that enters and
 leaves at full acceleration costs a jerk ramp on both sides. So in C2 mode the pairs are
 chosen again, pair by pair and joint by joint, among a few candidates (the pair the search
-kept, the pair of the first fit, the stop pair, both slowed by 1.5, 2 and 3, and "flying"
-pairs that pass their via-point at a third or two thirds of V with zero acceleration),
-by the synchronised time of the two stretches the pair belongs to with Ruckig's
-connections, the joint's own at its next feasible duration (the same measure as the constrained search, eqs. 42-45 replaced as in
-docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
+kept, the pair of the first fit, the stop pair, the spline states, and "flying" pairs that
+pass their via-point at a third or two thirds of V with zero acceleration), by the
+synchronised time of the two stretches the pair belongs to with Ruckig's connections, the
+joint's own at its next feasible duration (the same measure as the constrained search, eqs.
+42-45 replaced as in docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
 sweep gains. The same choice serves C1 after the spline states (:data:`C1_CONNECTIONS`: the
 acceleration-limited connections' closed forms in place of Ruckig's).
 """
@@ -21,22 +21,14 @@ from typing import NamedTuple
 import numpy as np
 from scipy.interpolate import CubicSpline
 
-from .. import poly
 from ..connections.c1 import min_time_scalar as c1_min_time
 from ..connections.c1 import next_feasible_scalar as c1_next_feasible
 from ..connections.c2 import duration, min_time, pair_accelerations
 from ..connections.table import NoConnection
 from .pairs import PairSet
 
-SLOWDOWNS = (1.5, 2.0, 3.0)
 FLYING = (1.0 / 3.0, 2.0 / 3.0)  # fractions of V (chosen on random problems, not the report's case)
 MAX_SWEEPS = 10
-
-
-def _slowed(pairs: PairSet, K: float) -> PairSet:
-    return PairSet(poly.time_scale(pairs.cA, K), pairs.dA * K, poly.time_scale(pairs.cB, K), pairs.dB * K,
-                   pairs.p_start, pairs.v_start / K, pairs.p_end, pairs.v_end / K, pairs.pmin, pairs.pmax,
-                   pairs.vanished, pairs.stop)
 
 
 def state_pairs(via: np.ndarray, v: np.ndarray, a: np.ndarray) -> PairSet:
@@ -181,22 +173,23 @@ C2_CONNECTIONS = Connections(min_time, duration, _c2_below)
 C1_CONNECTIONS = Connections(_c1_min_time, _c1_duration, _c1_min_time)
 
 
-def _others_max(row: np.ndarray, j: int) -> float:
+def _others_max(row: list[float], j: int) -> float:
     """The largest entry of ``row`` but its j-th (0 for a single joint)."""
-    return max((x for i, x in enumerate(row.tolist()) if i != j), default=0.0)
+    return max((x for i, x in enumerate(row) if i != j), default=0.0)
 
 
 def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
-                 extra: list[PairSet] = (), connections: Connections = C2_CONNECTIONS,
-                 slowdowns=SLOWDOWNS) -> PairSet:
-    """Choose every (pair, joint) among ``candidates`` and their slowed copies and ``extra``
-    (PairSets, (n, N) each), beginning with ``start``, the stretches timed with
-    ``connections`` (C2's by default)."""
+                 extra: list[PairSet] = (), connections: Connections = C2_CONNECTIONS) -> PairSet:
+    """Choose every (pair, joint) among ``candidates`` and ``extra`` (PairSets, (n, N) each),
+    beginning with ``start``, the stretches timed with ``connections`` (C2's by default)."""
     min_time, duration = connections.min_time, connections.duration
+    # the joints' limits as Python floats: the connections' arithmetic on numpy scalars costs
+    # several times more
+    vlim, alim, jlim = (np.asarray(x, float).tolist() for x in (vlim, alim, jlim))
     # a bound that is the minimum durations themselves (C1) is not computed twice
     first_tier = 1 if connections.below is connections.min_time else 0
     n, N = start.dA.shape
-    sets = [start] + list(candidates) + [_slowed(c, K) for c in candidates for K in slowdowns] + list(extra)
+    sets = [start] + list(candidates) + list(extra)
     rows = [_rows(s) for s in sets]
     opts = [[[_Pair(r, k, j, i) for i, r in enumerate(rows)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
@@ -229,9 +222,10 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
         solve (the blocked intervals ignored)."""
         fixed = a.after + b.before
         t = conn(a, b, j)
-        if not np.isfinite(t):
+        if t == np.inf:
             return np.inf
-        want = max(others, fixed + t) - fixed
+        own = fixed + t
+        want = (others if others > own else own) - fixed
         if exact and want > t * (1 + 1e-12):
             key = (a.idx, a.src, b.src, want)
             got = timed.get(key)
@@ -242,23 +236,25 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                     got = np.inf
                 timed[key] = got
             want = got
-        return max(others, fixed + want)
+        own = fixed + want
+        return others if others > own else own
 
-    st = np.array([[stretch(k, j, cur[k][j], cur[k + 1][j]) for j in range(N)] for k in range(n - 1)])
+    st = [[stretch(k, j, cur[k][j], cur[k + 1][j]) for j in range(N)] for k in range(n - 1)]
     # A pair's judgement depends only on rows k-1, k and k+1 (its neighbours and the two
     # stretches it belongs to): it is judged again only when one of them changed since its
     # last judgement (otherwise it would come to the same decision: keep its pair).
     tick = 1
-    changed = np.ones(n + 2, np.int64)  # tick of the last change of row k (shifted by one)
-    judged = np.zeros((n, N), np.int64)
+    changed = [1] * (n + 2)  # tick of the last change of row k (shifted by one)
+    judged = [[0] * N for _ in range(n)]
     for _ in range(MAX_SWEEPS):
         gained = False
         for k in range(n):
             for j in range(N):
-                if judged[k, j] > changed[k:k + 3].max():
+                last = changed[k] if changed[k] > changed[k + 1] else changed[k + 1]
+                if judged[k][j] > (last if last > changed[k + 2] else changed[k + 2]):
                     continue
                 tick += 1
-                judged[k, j] = tick
+                judged[k][j] = tick
                 sides = [kk for kk in (k - 1, k) if 0 <= kk < n - 1]  # the stretches pair k belongs to
                 others = {kk: _others_max(st[kk], j) for kk in sides}
 
@@ -311,13 +307,13 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                             heapq.heappush(heap, (lo, 1, i))
                         continue
                     v = cost(c)
-                    if np.isfinite(v) and v < floor and (best is None or (v, i) < (best[0], best[1].src)):
+                    if v != np.inf and v < floor and (best is None or (v, i) < (best[0], best[1].src)):
                         best = (v, c)
                 if best is not None:
                     c = best[1]
                     cur[k][j] = c
                     for kk in sides:
-                        st[kk, j] = stretch(kk, j, *ends(c, kk))
+                        st[kk][j] = stretch(kk, j, *ends(c, kk))
                     tick += 1
                     changed[k + 1] = tick
                     gained = True
