@@ -386,19 +386,22 @@ def pair_accelerations(pairs: PairSet):
     return poly.acceleration(pairs.cA, 0.0), poly.acceleration(pairs.cB, pairs.dB)
 
 
-def _limits(x, n, N):
-    return np.broadcast_to(np.asarray(x, float), (n - 1, N))
+def _limits(x, n, N) -> list[list[float]]:
+    """The connections' limits (n-1, N) as nested lists of Python floats: the scalar code of
+    a connection runs several times slower on numpy scalars."""
+    return np.broadcast_to(np.asarray(x, float), (n - 1, N)).tolist()
 
 
 class _Ends:
+    """The end states of every connection, (pa, va, aa, pb, vb, ab) of connection k of joint j."""
+
     def __init__(self, pairs: PairSet):
-        self.p = pairs
-        self.a_start, self.a_end = pair_accelerations(pairs)
+        a_start, a_end = pair_accelerations(pairs)
+        self.pe, self.ve, self.ae = (np.asarray(x, float).tolist() for x in (pairs.p_end, pairs.v_end, a_end))
+        self.ps, self.vs, self.as_ = (np.asarray(x, float).tolist() for x in (pairs.p_start, pairs.v_start, a_start))
 
     def __call__(self, k, j):
-        p = self.p
-        return (p.p_end[k, j], p.v_end[k, j], self.a_end[k, j], p.p_start[k + 1, j], p.v_start[k + 1, j],
-                self.a_start[k + 1, j])
+        return self.pe[k][j], self.ve[k][j], self.ae[k][j], self.ps[k + 1][j], self.vs[k + 1][j], self.as_[k + 1][j]
 
 
 def _duration(T, ends, V, A, J) -> float:
@@ -432,7 +435,7 @@ def shortest_total(pairs: PairSet, vlim, alim, jlim, mode: str) -> float:
     n, N = pairs.dA.shape
     V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
     ends = _Ends(pairs)
-    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j]) for j in range(N)]
+    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k][j], A[k][j], J[k][j]) for j in range(N)]
                      for k in range(n - 1)]).reshape(n - 1, N)
     if mode == "constrained":
         before, after = pairs.before_via(), pairs.after_via()
@@ -447,7 +450,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None =
     V, A, J = (_limits(x, n, N) for x in (vlim, alim, jlim))
     ends = _Ends(pairs)
     before, after = pairs.before_via(), pairs.after_via()
-    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k, j], A[k, j], J[k, j], memo=memo) for j in range(N)]
+    cmin = np.array([[_tagged(min_time, k, j, *ends(k, j), V[k][j], A[k][j], J[k][j], memo=memo) for j in range(N)]
                      for k in range(n - 1)]).reshape(n - 1, N)
     own = pairs.duration.sum(0) + cmin.sum(0)
     if mode == "constrained":
@@ -460,7 +463,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None =
                 moved = False
                 for j in range(N):
                     want = s - fixed[j]
-                    got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j], memo=memo)
+                    got = _tagged(_duration, k, j, want, ends(k, j), V[k][j], A[k][j], J[k][j], memo=memo)
                     if got > want * (1 + 1e-12) + 1e-12:
                         s = fixed[j] + got
                         moved = True
@@ -473,7 +476,7 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None =
     T = float(own.max())
     conn = cmin.copy()
     dwell = np.zeros(N)
-    moving = ends_moving(pairs, ends.a_start[-1])
+    moving = ends_moving(pairs, ends.as_[-1])
     for j in range(N):
         extra = T - own[j]
         if extra <= 0:
@@ -482,14 +485,14 @@ def synchronise(pairs: PairSet, vlim, alim, jlim, mode: str, memo: dict | None =
         left = extra
         for k in np.argsort(-w):
             want = cmin[k, j] + min(left, w[k] * extra)
-            got = _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j])
+            got = _tagged(_duration, k, j, want, ends(k, j), V[k][j], A[k][j], J[k][j])
             if got - cmin[k, j] <= left * (1 + 1e-12):
                 conn[k, j] = got
                 left -= got - cmin[k, j]
         if moving[j] and left > 1e-9 * max(T, 1.0):  # it cannot wait at rest at the end: all on one connection
             for k in range(n - 2, -1, -1):
                 want = conn[k, j] + left
-                if _tagged(_duration, k, j, want, ends(k, j), V[k, j], A[k, j], J[k, j]) <= want * (1 + 1e-12):
+                if _tagged(_duration, k, j, want, ends(k, j), V[k][j], A[k][j], J[k][j]) <= want * (1 + 1e-12):
                     conn[k, j] = want
                     left = 0.0
                     break
@@ -512,7 +515,7 @@ def build_connections(pairs: PairSet, timing: Timing, vlim, alim, jlim, memo: di
     count = np.zeros((n - 1, N), np.int64)
     for k in range(n - 1):
         for j in range(N):
-            d, c, _ = _tagged(profile, k, j, timing.conn_durations[k, j], *ends(k, j), V[k, j], A[k, j], J[k, j],
+            d, c, _ = _tagged(profile, k, j, timing.conn_durations[k, j], *ends(k, j), V[k][j], A[k][j], J[k][j],
                               memo=memo)
             m = len(d)
             durs[k, j, :m], coeffs[k, j, :m], count[k, j] = d, c, m
