@@ -109,6 +109,9 @@ class Report(BaseModel):
     refine: RefineReport | None = None
     timing: TimingReport | None = Field(None, description="with timing in the request: the slow-down applied "
                                         "(per_joint keeps the planner's own times, before it)")
+    notes: list[str] = Field(default_factory=list, description="what the planner did beyond the report's "
+                             "construction and why: a fallback taken (stopping at every via-point, the report's "
+                             "construction for a plan the verifier refused)")
 
 
 class PlanResponse(BaseModel):
@@ -294,7 +297,7 @@ def build_response(req: PlanRequest, plan, max_samples: int = MAX_SAMPLES) -> Pl
                     lower_bound_per_joint=_clean(plan.lower_bound_per_joint), gap=plan.gap,
                     lower_bound_synchronised=plan.lower_bound_synchronised,
                     assumed_intervals=_clean(plan.intervals), dynamics=plan.dynamics, refine=plan.refine,
-                    timing=timing)
+                    timing=timing, notes=list(plan.notes))
     return PlanResponse(total_time=traj.total_time, units=req.units, mode=req.mode, continuity=req.continuity,
                         joint_names=names, joint_kinds=list(req.robot_info.kinds) if req.robot_info is not None
                         else ["revolute"] * len(names), via_times=_clean(traj.via_times), pieces=pieces,

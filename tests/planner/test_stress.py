@@ -323,6 +323,9 @@ def test_a_plan_from_the_spline_states_the_verifier_refuses_gives_way_to_the_rep
     p = plan(case.problem())
     assert p.verification.ok, p.verification.violations
     assert any("report's construction" in n for n in p.notes), p.notes
+    # and the response says it too (report.notes)
+    body = plan_request(PlanRequest.model_validate(case.request("rad")))
+    assert body.report.checks.ok and body.report.notes == p.notes
 
 
 @pytest.mark.slow
