@@ -25,7 +25,10 @@ Rows per case:
   constraint, otherwise toppra's default. Its duration, time (path, constraints, algorithm
   and ``compute_trajectory``), and its output trajectory sampled at 1 kHz: largest
   |tau| / limit over all joints (``pinocchio.rnea`` on the sampled q, qd, qdd) and largest
-  |qdd| / limit (TOPP-RA's constraints hold at its grid points only).
+  |qdd| / limit (TOPP-RA's constraints hold at its grid points only);
+- TOPP-RA, torque held at 1 kHz: the same, its torque limits divided by each joint's
+  overshoot at 1 kHz (times 0.999) and solved again until no joint is over: the time
+  TOPP-RA needs for a trajectory that keeps the limits as ocqs's verifier checks them.
 
 Reference: the best-known optimum under the same limits, from a direct transcription with
 the torque constraints, 40 steps per stretch, verified: 13.156 s (4 N m), 13.152 s (2 N m),
@@ -104,14 +107,41 @@ def toppra_solver(tau_lim):
     return None
 
 
-def toppra_overshoot(traj, tau_lim, payload):
-    """Largest |tau| / limit over all joints and largest |qdd| / limit, sampled at RATE."""
+def _sampled(traj, payload):
+    """A TOPP-RA trajectory's torque (pinocchio.rnea) and acceleration, sampled at RATE."""
     model = load_model("puma600", payload)
     data = model.createData()
     t = np.append(np.arange(0.0, traj.duration, 1.0 / RATE), traj.duration)
     q, qd, qdd = traj(t), traj(t, 1), traj(t, 2)
-    tau = np.array([pin.rnea(model, data, q[i], qd[i], qdd[i]) for i in range(len(t))])
+    return np.array([pin.rnea(model, data, q[i], qd[i], qdd[i]) for i in range(len(t))]), qdd
+
+
+def toppra_overshoot(traj, tau_lim, payload):
+    """Largest |tau| / limit over all joints and largest |qdd| / limit, sampled at RATE."""
+    tau, qdd = _sampled(traj, payload)
     return float(np.max(np.abs(tau) / tau_lim)), float(np.max(np.abs(qdd) / A))
+
+
+def toppra_held(tau_lim, payload, solver, rounds: int = 8):
+    """TOPP-RA made to hold the torque at RATE: its torque limits lowered by each joint's
+    overshoot at RATE and solved again, until no joint is over (or ``rounds`` solves).
+    Returns (trajectory, rounds used, overshoot) or (None, rounds, None) when a lowered
+    limit leaves it no trajectory."""
+    lim = np.asarray(tau_lim, float).copy()
+    for k in range(1, rounds + 1):
+        traj = toppra_run(lim, payload, solver)
+        if traj is None:
+            return None, k, None
+        over = _joint_overshoot(traj, tau_lim, payload)
+        if over.max() <= 1.0:
+            return traj, k, float(over.max())
+        lim = lim / np.maximum(over, 1.0) * (1 - 1e-3)
+    return traj, rounds, float(over.max())
+
+
+def _joint_overshoot(traj, tau_lim, payload):
+    """Per joint, the largest |tau| / limit of a TOPP-RA trajectory sampled at RATE."""
+    return np.abs(_sampled(traj, payload)[0]).max(axis=0) / np.asarray(tau_lim, float)
 
 
 def main():
@@ -161,19 +191,27 @@ def main():
             tau_r, acc_r = toppra_overshoot(tp, tau, payload)
             t_tp = tp.duration
             print(f"{'TOPP-RA (' + sname + ')':34s} {t_tp:8.3f} {'-':>5s} {'':9s} {tau_r:8.4f} {acc_r:7.4f} {ms2:8.1f}")
-        summary.append((label, ref.total_time, best, t1, base.total_time, rep.total_time, t_tp))
+        held, rounds, over = toppra_held(tau, payload, solver)
+        t_held = None if held is None else held.duration
+        if held is None:
+            print(f"{'TOPP-RA, torque held at 1 kHz':34s} {'failed':>8s}  (no trajectory after {rounds} rounds)")
+        else:
+            print(f"{'TOPP-RA, torque held at 1 kHz':34s} {t_held:8.3f} {'-':>5s} {'':9s} {over:8.4f} {'':7s} {'':8s}"
+                  f"  ({rounds} solves, its limits lowered by its overshoot)")
+        summary.append((label, ref.total_time, best, t1, base.total_time, rep.total_time, t_tp, t_held))
 
     print("\nRatios (targets: refined / best known <= 1.01; OCQS (per joint) / TOPP-RA <= 1; per joint / report's"
           " <= 1)")
     print(f"{'':34s} {'ref/best':>9s} {'target':>8s} {'OCQS/TOPP-RA':>13s} {'report/TOPP-RA':>15s}"
-          f" {'joint/report':>13s} {'ref/TOPP-RA':>12s}")
-    for label, t_ref, best, t1, t_ocqs, t_rep, t_tp in summary:
+          f" {'joint/report':>13s} {'ref/TOPP-RA':>12s} {'OCQS/TOPP-RA held':>18s}")
+    for label, t_ref, best, t1, t_ocqs, t_rep, t_tp, t_held in summary:
         rb = f"{t_ref / best:9.4f}" if best else f"{'-':>9s}"
         tg = f"{'<= ' + format(TARGET[t1], '.2f'):>8s}" if t1 in TARGET else f"{'':8s}"
         ot = f"{t_ocqs / t_tp:13.3f}" if t_tp else f"{'-':>13s}"
         rt0 = f"{t_rep / t_tp:15.3f}" if t_tp else f"{'-':>15s}"
         rt = f"{t_ref / t_tp:12.3f}" if t_tp else f"{'-':>12s}"
-        print(f"{label:34s} {rb} {tg} {ot} {rt0} {t_ocqs / t_rep:13.3f} {rt}")
+        th = f"{t_ocqs / t_held:18.3f}" if t_held else f"{'-':>18s}"
+        print(f"{label:34s} {rb} {tg} {ot} {rt0} {t_ocqs / t_rep:13.3f} {rt} {th}")
 
 
 if __name__ == "__main__":
