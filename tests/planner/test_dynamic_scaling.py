@@ -1,6 +1,8 @@
 """Section III.7 in the planner: torque-limited plans on the PUMA 600 and a second arm, by
 the report's method (``dynamics_method: "report"``) and the per-joint one (the default)."""
 
+import sys
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -92,6 +94,15 @@ def test_lowered_limits_construct_faster_plans_where_the_torque_binds_hard(limit
     assert p.total_time < {2.0: 14.7, 1.0: 20.4}[limit]
     if limit == 2.0:
         assert p.total_time < TOPPRA_TIMES[limit]
+
+
+def test_lowered_constructions_past_their_budget_are_not_built_and_the_notes_say_so(monkeypatch):
+    # the module (``planner.plan`` as an attribute is the function)
+    monkeypatch.setattr(sys.modules["planner.plan"], "LOWERED_BUDGET", 0.0)
+    p = puma(joint1(2.0))
+    assert p.dynamics.lowered_acceleration is None and "lowered 2" not in p.dynamics.candidates
+    assert p.total_time == pytest.approx(16.688, abs=5e-4)  # the per-joint rounds' plan alone
+    assert any("lowered limits (lowered 2, lowered 1) not built" in n for n in p.notes), p.notes
 
 
 def test_with_the_refinement_the_lowered_constructions_wait_for_it_to_fail():
