@@ -290,12 +290,16 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess, ends: Ends):
     P = np.empty((K + 1, N))
     Vv = np.zeros((K + 1, N))
     Aa = np.zeros((K + 1, N))
+    sampled: dict = {}  # the nodes' times of a joint's via instants -> every joint there (shared ones: once)
     for j in range(N):
         if traj is not None:
             vt = traj.via_times[j]
-            t = np.concatenate([np.linspace(vt[k], vt[k + 1], M + 1)[:-1] for k in range(S)] + [[vt[-1]]])
-            for arr, order in ((P, 0), (Vv, 1), (Aa, 2)):
-                arr[:, j] = traj.evaluate(t, order)[:, j]
+            key = vt.tobytes()
+            if key not in sampled:
+                t = np.concatenate([np.linspace(vt[k], vt[k + 1], M + 1)[:-1] for k in range(S)] + [[vt[-1]]])
+                sampled[key] = [traj.evaluate(t, order) for order in range(3)]
+            for arr, x in zip((P, Vv, Aa), sampled[key]):
+                arr[:, j] = x[:, j]
         else:
             for k in range(S):
                 s = np.linspace(0.0, 1.0, M + 1)[:-1]
