@@ -515,10 +515,16 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
     pairs, stats, timing, conns = best
     dyn_report = None
     if problem.dynamics:
-        from .dynamics.torque import check_holdable
+        from .dynamics.torque import check_boundary_torque, check_holdable
 
         dyn = problem_dynamics(problem)
         check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
+        for which, v, a, row in (("start", problem.start_velocity, problem.start_acceleration, 0),
+                                 ("end", problem.end_velocity, problem.end_acceleration, -1)):
+            if np.any(v) or np.any(a):  # a moving boundary state: its own torque is the caller's
+                z = np.zeros(problem.N)
+                check_boundary_torque(dyn.model, dyn.data, problem.via_points[row], z if v is None else v,
+                                      z if a is None else a, lim.torque, which, problem.joint_names)
 
         def rebuild(p, conn_limits):  # the connections' limits (n-1, N) each, as III.7 lowered them
             f = copy.copy(fitter)

@@ -93,6 +93,10 @@ def scale_pairs(pairs: PairSet, factors: np.ndarray) -> PairSet:
     the factors are (n, N) (eqs. 18-27)."""
     f = np.asarray(factors, float)
     K = (f[:, None] if f.ndim == 1 else f) * np.ones_like(pairs.dA)
+    # A pair of no duration in the first or last row is a boundary state (a moving start or
+    # end): the caller's, never scaled (v / K would change it; at rest it is the same anyway).
+    for row in (0, -1):
+        K[row] = np.where(pairs.duration[row] == 0.0, 1.0, K[row])
     return PairSet(poly.time_scale(pairs.cA, K), pairs.dA * K, poly.time_scale(pairs.cB, K), pairs.dB * K,
                    pairs.p_start, pairs.v_start / K, pairs.p_end, pairs.v_end / K, pairs.pmin, pairs.pmax,
                    pairs.vanished, pairs.stop)
@@ -198,10 +202,14 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
     found = [] if out is None else [(out[3].total_time, "report", out, None, None)]
     if others and not rep.fallback_global:  # the report's rule gave up: its plan is the global one already
         f = rep.global_scale * (1 + MARGIN)
-        g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
-        rep.candidates["global"] = g[3].total_time
-        if _holds(dyn, g[3], tau_lim, rate, joint_names):
-            found.append((g[3].total_time, "global", g, None, None))
+        try:
+            g = rebuild(scale_pairs(pairs, np.full(n, f)), lim.scaled(np.full(n - 1, f)))
+        except InfeasibleProblem:  # a moving end's state has no connection under the scaled limits
+            g = None
+        if g is not None:
+            rep.candidates["global"] = g[3].total_time
+            if _holds(dyn, g[3], tau_lim, rate, joint_names):
+                found.append((g[3].total_time, "global", g, None, None))
     for threshold in OWN_THRESHOLDS:
         own = _joint_scaling(dyn, tau_lim, rate, pairs, rebuild, joint_names, _Limits(limits, n), threshold)
         if own is not None:  # its torque holds at every sample (its loop's exit)
@@ -210,14 +218,15 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
             found.append((o[3].total_time, "joint", o, iterations, segs))
     best = kept = None
     for _, name, plan, iterations, segs in sorted(found, key=lambda c: c[0]):
-        if name == "report" or valid(plan[3]):  # the fastest the verifier passes (the report's: as printed)
+        if valid(plan[3]):  # the fastest the verifier passes
             best, kept = plan, name
             if name == "joint":
                 rep.iterations, (rep.scaled_pairs, rep.scaled_connections) = iterations, segs
                 rep.fallback_global = False
             break
     if best is None:
-        raise failure
+        raise failure or InfeasibleProblem("no dynamic scaling of this plan holds the torque within every other "
+                                           "limit (a moving start or end keeps its state: its pair is not scaled)")
     if kept == "global":
         rep.fallback_global = True
         f = rep.global_scale * (1 + MARGIN)
@@ -391,5 +400,8 @@ def _joint_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, lim
         pair_scale *= need_p
         lim.fa *= need_c
         lim.fv *= need_v
-        out = rebuild(scale_pairs(pairs, pair_scale), lim())
+        try:
+            out = rebuild(scale_pairs(pairs, pair_scale), lim())
+        except InfeasibleProblem:  # no connection under these limits (a moving end's state): the others remain
+            return None
     return None

@@ -212,6 +212,24 @@ def check_holdable(model: pin.Model, data: pin.Data, via_points, tau_lim,
     return c
 
 
+def check_boundary_torque(model: pin.Model, data: pin.Data, q, v, a, tau_lim, which: str,
+                          joint_names: Sequence[str] | None = None) -> None:
+    """Raise InvalidProblem (field ``{which}_state``) when a moving start or end state needs
+    more torque than the limits: tau(q, v, a) of eq. (52) at the via-point in that state (a
+    = 0 in C1, whose acceleration may jump there: then gravity and the velocity terms alone).
+    No plan can pass that state, and no time scaling changes it (it is the caller's)."""
+    q, v, a = (np.asarray(x, float) for x in (q, v, a))
+    tau = joint_torques(model, data, q, v, a)[0]
+    L = _limit(tau_lim, tau.shape[0])
+    ratio = np.abs(tau) / L
+    if (ratio > 1.0).any():
+        j = int(np.argmax(ratio))
+        raise InvalidProblem(
+            f"the {which} state needs {abs(tau[j]):.4g} N m on {_name(joint_names, j)} (its limit: {L[j]:.4g} N m) "
+            f"at its via-point: no plan can {'leave' if which == 'start' else 'reach'} it within the torque limits",
+            field=f"{which}_state")
+
+
 def torque_profile(model: pin.Model, data: pin.Data, traj, rate: float, *,
                    pool: pin.ModelPool | None = None, threads: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(t, tau): the trajectory sampled at ``rate`` Hz (``traj.sample_times``, so the last

@@ -2,12 +2,13 @@
 the report's method (``dynamics_method: "report"``) and the per-joint one (the default)."""
 
 import sys
+from dataclasses import replace
 
 import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from planner import InfeasibleProblem, InvalidProblem, Limits, Problem
+from planner import InfeasibleProblem, InvalidProblem, Limits, Problem, plan
 from planner.problem import SearchOptions
 from planner.robots import get_robot, puma_dh
 from planner.wire import PlanRequest, plan_request
@@ -112,6 +113,34 @@ def test_with_the_refinement_the_lowered_constructions_wait_for_it_to_fail():
     alone = plan_verified(Problem(np.deg2rad(PUMA_VIA_DEG), **body))
     assert refined.refine.kept == "refined" and refined.total_time < alone.total_time
     assert refined.dynamics.lowered_acceleration is None and "lowered 2" not in refined.dynamics.candidates
+
+
+def moving_start(a_fraction, continuity="C2"):
+    v0, a0 = np.zeros(6), np.zeros(6)
+    v0[0], a0[0] = 0.2, a_fraction * np.deg2rad(ACC[0])
+    lim = Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper, joint1(2.0))
+    return Problem(np.deg2rad(PUMA_VIA_DEG), lim, continuity=continuity, robot="puma600", dynamics=True,
+                   start_velocity=v0, start_acceleration=a0 if continuity == "C2" else None)
+
+
+@pytest.mark.parametrize("method", ["joint", "report"])
+def test_a_moving_start_keeps_its_state_through_the_dynamic_scaling(method):
+    # III.7 time-scaled the start's pair (no duration: the caller's state) with the others:
+    # the report's plan left at 0.162 rad/s instead of 0.2 and was kept unverified. The
+    # boundary pairs are never scaled now, and every candidate passes the verifier.
+    p = plan_verified(replace(moving_start(0.3), dynamics_method=method))
+    assert p.dynamics.iterations > 0 or p.dynamics.lowered_acceleration is not None
+    assert p.trajectory.evaluate(np.array([0.0]), 1)[0, 0] == pytest.approx(0.2, abs=1e-9)
+    assert p.trajectory.evaluate(np.array([0.0]), 2)[0, 0] == pytest.approx(0.3 * np.deg2rad(ACC[0]), abs=1e-9)
+
+
+def test_a_moving_start_that_needs_more_torque_than_the_limit_is_refused_naming_it():
+    # joint 1 leaves at 0.8 of its acceleration limit: 3.05 N m at the start, over its 2 N m
+    with pytest.raises(InvalidProblem) as e:
+        plan(moving_start(0.8))
+    assert e.value.field == "start_state" and "3.053 N m on joint1" in str(e.value)
+    # in C1 its acceleration may jump there: gravity and the velocity terms alone, well within
+    assert plan_verified(moving_start(0.8, "C1")).verification.ok
 
 
 def test_joint_method_where_joint1s_own_inertia_binds_costs_next_to_nothing():
