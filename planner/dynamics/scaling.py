@@ -40,7 +40,7 @@ from pydantic import Field
 from pydantic.dataclasses import dataclass
 
 from .. import poly
-from ..errors import InfeasibleProblem
+from ..errors import InfeasibleProblem, InvalidProblem
 from ..ocqs.pairs import PairSet
 
 METHODS = ("joint", "report")
@@ -190,7 +190,10 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
             rep.candidates = {"report": rep.final_time}
         except InfeasibleProblem as exc:
             # the report's slowed path passes a pose whose gravity (and Coulomb friction) reaches
-            # a limit; the global and the per-joint plans may still hold
+            # a limit, or its limits have no connection from a moving end's state; the global
+            # and the per-joint plans may still hold
+            if method == "report" and isinstance(exc, ScaledAway):
+                raise InvalidProblem(str(exc), field="dynamics_method") from None
             if method == "report":
                 raise
             failure, (out, rep) = exc, (None, _unscaled(dyn, tau_lim, rate, pairs, rebuild, joint_names, lim)[1])
@@ -225,6 +228,8 @@ def torque_scaling(dyn, tau_lim: np.ndarray, rate: float, pairs: PairSet, rebuil
                 rep.fallback_global = False
             break
     if best is None:
+        if isinstance(failure, ScaledAway):  # (its advice is this method)
+            failure = None
         raise failure or InfeasibleProblem("no dynamic scaling of this plan holds the torque within every other "
                                            "limit (a moving start or end keeps its state: its pair is not scaled)")
     if kept == "global":
@@ -292,7 +297,7 @@ def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, li
             pair_scale *= f
             conn_scale *= f
             rep.fallback_global = True
-            out = rebuild(scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
+            out = _rescaled(rebuild, scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
             continue
         ss, jj = np.nonzero(rs.factors > 1.0)
         need = np.ones(2 * n - 1)
@@ -306,13 +311,27 @@ def _report_scaling(dyn, tau_lim, rate, pairs: PairSet, rebuild, joint_names, li
                 conn_scale[k] *= f
                 pair_scale[k] *= f
                 pair_scale[k + 1] *= f
-        out = rebuild(scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
+        out = _rescaled(rebuild, scale_pairs(pairs, pair_scale), lim.scaled(conn_scale))
         rep.iterations = it + 1
     ps, timing, conns, traj = out
     rep.final_time = traj.total_time
     rep.scaled_pairs = [ScaledSegment(float(f), pair=int(k)) for k, f in enumerate(pair_scale) if f > 1.0]
     rep.scaled_connections = [ScaledSegment(float(f), connection=int(k)) for k, f in enumerate(conn_scale) if f > 1.0]
     return out, rep
+
+
+class ScaledAway(InfeasibleProblem):
+    """The report's rule lowered a connection's limits below what a moving start or end state
+    needs (a rest-to-rest connection exists under any limits): its plan does not exist."""
+
+
+def _rescaled(rebuild, pairs, limits):
+    try:
+        return rebuild(pairs, limits)
+    except InfeasibleProblem as exc:
+        raise ScaledAway(f"the report's III.7 lowered the limits of a connection below what its moving start or "
+                         f"end state needs ({exc}): it has no plan here; the default dynamics_method 'joint' "
+                         f"scales joint by joint and never scales that state") from None
 
 
 def _segments(scale: np.ndarray, what: str) -> list[ScaledSegment]:

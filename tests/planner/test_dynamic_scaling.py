@@ -134,6 +134,26 @@ def test_a_moving_start_keeps_its_state_through_the_dynamic_scaling(method):
     assert p.trajectory.evaluate(np.array([0.0]), 2)[0, 0] == pytest.approx(0.3 * np.deg2rad(ACC[0]), abs=1e-9)
 
 
+def test_a_moving_start_the_reports_rule_cannot_keep_is_refused_naming_the_method():
+    # joint 1 leaves at 1 rad/s and 0.4 of its acceleration limit: the report's rule lowers its
+    # first connection's limits below what that state needs (no connection is left), so the
+    # request names the method; the per-joint rules find no plan that keeps the state either,
+    # and say so (never an unverified plan). At 0.8 rad/s both methods plan it.
+    p = moving_start(0.4)
+    v0 = p.start_velocity.copy()
+    v0[0] = 1.0
+    p = replace(p, start_velocity=v0)
+    with pytest.raises(InvalidProblem) as e:
+        plan(replace(p, dynamics_method="report"))
+    assert e.value.field == "dynamics_method" and "never scales that state" in str(e.value)
+    with pytest.raises(InfeasibleProblem, match="no dynamic scaling of this plan holds the torque"):
+        plan(p)
+    v0[0] = 0.8
+    for method in ("report", "joint"):
+        slower = plan_verified(replace(p, start_velocity=v0, dynamics_method=method))
+        assert slower.trajectory.evaluate(np.array([0.0]), 1)[0, 0] == pytest.approx(0.8, abs=1e-9)
+
+
 def test_a_moving_start_that_needs_more_torque_than_the_limit_is_refused_naming_it():
     # joint 1 leaves at 0.8 of its acceleration limit: 3.05 N m at the start, over its 2 N m
     with pytest.raises(InvalidProblem) as e:

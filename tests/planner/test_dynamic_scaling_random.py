@@ -13,7 +13,7 @@ import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 
-from planner import InfeasibleProblem, Limits, Problem
+from planner import InfeasibleProblem, InvalidProblem, Limits, Problem
 from planner.robots import get_robot, load_model, puma_dh
 from tests.helpers.plans import plan_verified
 
@@ -39,19 +39,31 @@ def torque_binding(draw, robot):
     mode = draw(st.sampled_from(["constrained", "unconstrained"]))
     frac = draw(st.floats(0.25, 0.9))
     second = draw(st.one_of(st.none(), st.tuples(st.integers(1, 5), st.floats(0.6, 0.95))))
-    return info, via, (V, A, J), continuity, mode, frac, second
+    # a moving start in some examples: every joint at a fraction of its V (and of its A in C2)
+    # towards its next via-point
+    start = draw(st.one_of(st.none(), st.tuples(st.floats(0.05, 0.5), st.floats(0.0, 0.5))))
+    if start is not None:
+        toward = np.sign(via[1] - via[0])
+        start = (start[0] * V * toward, start[1] * A * toward if continuity == "C2" else None)
+    return info, via, (V, A, J), continuity, mode, frac, second, start
 
 
-def problem(info, via, vaj, continuity, mode, torque, method="joint"):
+def problem(info, via, vaj, continuity, mode, torque, method="joint", start=None):
     V, A, J = (x.copy() for x in vaj)
     lim = Limits(V, A, J, info.lower.copy(), info.upper.copy(), np.asarray(torque, float))
+    v0, a0 = start if start is not None else (None, None)
     return Problem(via, lim, mode=mode, continuity=continuity, robot=info.key, dynamics=True,
-                   joint_names=list(info.joint_names), dynamics_method=method)
+                   joint_names=list(info.joint_names), dynamics_method=method, start_velocity=v0,
+                   start_acceleration=a0)
 
 
 def check(case, assume=assume):
-    info, via, vaj, continuity, mode, frac, second = case
-    free = plan_verified(problem(info, via, vaj, continuity, mode, info.effort))
+    info, via, vaj, continuity, mode, frac, second, start = case
+    try:
+        free = plan_verified(problem(info, via, vaj, continuity, mode, info.effort, start=start))
+    except InvalidProblem as exc:  # a drawn start that cannot leave within the limits at all
+        assert start is not None and exc.field == "start_state", exc
+        assume(False)
     assume(free.dynamics.iterations == 0)  # the robot's own limits hold, so the peaks below are the motion's
     model = load_model(info.key)
     tr = free.trajectory
@@ -66,10 +78,20 @@ def check(case, assume=assume):
         j, f = second
         torque[j] = min(info.effort[j], max(f * peak[j], 1.2 * gravity[j]))
     try:
-        report = plan_verified(problem(info, via, vaj, continuity, mode, torque, "report"))
+        report = plan_verified(problem(info, via, vaj, continuity, mode, torque, "report", start))
     except InfeasibleProblem:  # the slowed path's gravity reaches a limit: for either method
         assume(False)
-    fast = plan_verified(problem(info, via, vaj, continuity, mode, torque))  # verified with the torque
+    except InvalidProblem as exc:
+        assert start is not None, exc
+        if exc.field == "dynamics_method":  # the report's rule lowers the limits below what the start needs
+            assert plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start)).verification.ok
+            return
+        assert exc.field == "start_state", exc  # the start needs more torque than the tightened limits
+        with pytest.raises(InvalidProblem) as per_joint:  # for the per-joint method too
+            plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
+        assert per_joint.value.field == "start_state"
+        return
+    fast = plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))  # verified with the torque
     assert fast.dynamics.method == "joint" and report.dynamics.method == "report"
     # slowed by rounds of III.7, or constructed under lowered limits, or as fast as without the torque
     d = fast.dynamics
@@ -99,7 +121,7 @@ def test_a_per_joint_path_whose_gravity_cannot_be_held_leaves_the_other_plans():
     info = get_robot("puma600")
     via = np.array([[-2.5, -0.6584, 0.634, 2.1837, -1.7453, 1.6757], [-0.2373, -2.5, 2.3655, -1.3168, -1.4577, 0.266],
                     [-2.5, -2.2934, 2.416, -1.4227, -0.1589, -2.0789]])
-    case = (info, via, ARMS["puma600"], "C1", "constrained", 0.377, (4, 0.891))
+    case = (info, via, ARMS["puma600"], "C1", "constrained", 0.377, (4, 0.891), None)
 
     def must(condition):  # outside hypothesis: every assumption has to hold
         assert condition
@@ -118,4 +140,4 @@ def test_a_per_joint_plan_the_verifier_refuses_is_not_kept():
     def must(condition):
         assert condition
 
-    check((info, via, ARMS["ur5"], "C2", "unconstrained", 0.5, None), assume=must)
+    check((info, via, ARMS["ur5"], "C2", "unconstrained", 0.5, None, None), assume=must)
