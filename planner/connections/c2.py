@@ -291,6 +291,10 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
         if dj is None:
             break  # degenerate phases: the verifier judges what is left
         jerks = jerks + dj
+    # the pieces of the phases as they are now: a split or the last change of the jerks
+    # above came after the last integration (returned stale, the pieces were the old ones:
+    # 5 of them for 7 phases, a crash found by the drawn problems)
+    cfs, _ = _integrate(durs, jerks, pa, va, aa)
     return durs, cfs, total
 
 

@@ -467,6 +467,38 @@ FOUND = {
         "velocity": [1.0, 0.01], "acceleration": [1.0, 1.0], "jerk": [1.0, 1.0],
         "mode": "constrained", "continuity": "C2", "search": False,
     },
+    # C2, hours-long stretches (V = 1e-5): a connection's jerk correction split a coasting
+    # phase in three and then gave up, and the pieces returned were those before the split
+    # (5 pieces for 7 phases: a crash). Found by the drawn problems (24 x 12, minimised).
+    "c2_split_phases_stale_pieces": {
+        "via_points": [
+            [0.0, 0.0, 0.0, 0.0],
+            [17.09211320871072, -30.0, 1e-09, 0.0],
+            [17.09211320871072, -30.0, 1e-09, 23.06214531581834],
+            [17.09211320871072, -38.335267048567424, 1e-09, 23.06214531581834],
+            [17.09211320871072, -44.67763186583835, 1e-09, 23.06214531581834],
+            [5.717686991388289, -74.04941674766759, 1e-09, 23.06214531581834]],
+        "velocity": [1e-05, 0.005822667037543819, 1.0, 0.005565556815585032],
+        "acceleration": [1.0, 1.0, 1.0, 1.0], "jerk": [1.0, 1.0, 1.0, 1.0],
+        "mode": "constrained", "continuity": "C2",
+    },
+    # C2, the same family: the last of the four jerk corrections was never integrated, so the
+    # pieces ended 8.7e-8 (1.9e-9 of the range) off the next one's start at t = 1.4e6 s, and
+    # the report's construction did the same. Found by the drawn problems (24 x 12, minimised).
+    "c2_last_jerk_correction_not_integrated": {
+        "via_points": [
+            [0.0, 0.0, 0.0, 0.0],
+            [17.09211320871072, -61.38609133619872, 1e-09, -16.269810230120832],
+            [28.32646511692631, 4.417980375666826, 1e-09, -35.60518550287289],
+            [28.32646511692631, 7.476995850724636, 1e-09, -22.331857045607187],
+            [28.32646511692631, -0.8582711978427877, 1e-09, -22.331857045607187],
+            [28.32646511692631, -7.200636015113714, 1e-09, -22.331857045607187],
+            [16.952038899603878, -26.7313765980991, 1e-09, -22.331857045607187],
+            [16.952038899603878, 1.606562694231382, 1e-09, -22.331857045607187]],
+        "velocity": [1.1929879349918487e-05, 0.005822667037543819, 1.0, 0.005565556815585032],
+        "acceleration": [1.0, 1.0, 1.0, 1.0], "jerk": [1.0, 1.0, 1.0, 1.0],
+        "mode": "constrained", "continuity": "C2",
+    },
 }
 
 
