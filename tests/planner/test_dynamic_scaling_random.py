@@ -62,7 +62,7 @@ def check(case, assume=assume):
     try:
         free = plan_verified(problem(info, via, vaj, continuity, mode, info.effort, start=start))
     except InvalidProblem as exc:  # a drawn start that cannot leave within the limits at all
-        assert start is not None and exc.field == "start_state", exc
+        assert start is not None and exc.field.startswith("start_state"), exc
         assume(False)
     assume(free.dynamics.iterations == 0)  # the robot's own limits hold, so the peaks below are the motion's
     model = load_model(info.key)
