@@ -379,7 +379,11 @@ def _bounds(problem: Problem) -> tuple[np.ndarray, float | None, float]:
 
 def _plan_within_resolution(problem: Problem, t_start: float) -> Plan:
     lim = problem.limits
-    R = np.ptp(problem.via_points, axis=0)
+    # the range a joint's plan spans: its via-points' and, from or to a moving state, how far
+    # that state carries it (a joint moving 5e-7 rad between its via-points from 0.75 rad/s
+    # was limited to 0.018 rad/s as if it spanned 5e-7 rad, and its own start refused)
+    ex = excursion(problem)
+    R = np.ptp(problem.via_points, axis=0) + (0.0 if ex is None else ex)
     T_for = 2.0 * stop_and_go_time(problem.via_points, lim.velocity, lim.acceleration, lim.jerk)
     used = None
     for _ in range(3):

@@ -318,3 +318,14 @@ def test_a_window_that_can_take_no_time_claims_none():
                         [0.0, 0.0, 0.0], [0.0, 0.0, -0.5], "C1", V=[1.0, 2.0, 0.5], A=[2.0, 1.0, 3.0])
     assert resp.total_time == pytest.approx(2.0, abs=1e-9)
     assert resp.report.lower_bound <= resp.total_time
+
+
+@pytest.mark.parametrize("continuity", ["C1", "C2"])
+def test_a_joint_whose_via_points_barely_differ_keeps_the_speed_of_its_moving_start(continuity):
+    # found by the random torque-binding problems: joint 6 spans 5e-7 rad between its
+    # via-points and starts at 0.75 rad/s; the planner's representable limits took its range
+    # as 5e-7 rad (V -> 0.018 rad/s) and refused its own start state, naming start_state.
+    # Its range is what the start carries it too (v^2 / A and more).
+    resp = _moving_case([[-2.5, -2.5], [2.5, -2.4999995], [-2.5, -2.5]], [0.75, 0.75], [0.0, 0.0], continuity,
+                        V=[1.5, 1.5], A=[3.0, 3.0])
+    assert resp.report.checks.max_ratio.velocity[1] <= 1.0
