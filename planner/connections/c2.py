@@ -275,26 +275,31 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     # position, velocity and acceleration stay continuous inside the connection, and it ends
     # on the target state to rounding. (A linear correction of the position miss jumped the
     # velocity by miss / T at both ends: 1.7e-7 V on a 6 ms connection.)
-    for _ in range(4):
+    best = None  # (size of the miss against its rounding, phases, jerks, pieces): the least kept
+    for _ in range(5):
         cfs, end = _integrate(durs, jerks, pa, va, aa)
         miss = np.array([pb - end[0], vb - end[1], ab - end[2]])
-        if not _beyond_rounding(miss, cfs, durs, jerks):
+        size = _miss_size(miss, cfs, durs, jerks)
+        if best is None or size < best[0]:
+            best = (size, durs, jerks, cfs)
+        if size <= 1.0:
             break
-        dj = _jerk_change(durs, jerks, J, miss)
+        dj = _jerk_change(durs, jerks, J, miss, aa)
         if dj is None and len(durs) <= P_MAX - 2:
             # fewer than three phases with room below the jerk limit (a profile at the limit
             # but for one coasting phase): that phase, split in three, takes the change
             durs, jerks = _split_roomiest(durs, jerks, J)
-            dj = _jerk_change(durs, jerks, J, miss)
+            dj = _jerk_change(durs, jerks, J, miss, aa)
         if dj is None:
-            dj = _jerk_change(durs, jerks, J, miss, limit=False)
+            dj = _jerk_change(durs, jerks, J, miss, aa, limit=False)
         if dj is None:
             break  # degenerate phases: the verifier judges what is left
         jerks = jerks + dj
-    # the pieces of the phases as they are now: a split or the last change of the jerks
-    # above came after the last integration (returned stale, the pieces were the old ones:
-    # 5 of them for 7 phases, a crash found by the drawn problems)
-    cfs, _ = _integrate(durs, jerks, pa, va, aa)
+    # The corrections do not always converge where the state's own rounding is coarse (J / A
+    # of 5e5: each change moved the miss about, never below): the iterate that missed least is
+    # returned, its pieces integrated from its own phases (pieces from before a split came
+    # back with the phases after it, 5 for 7: a crash found by the drawn problems).
+    _, durs, jerks, cfs = best
     return durs, cfs, total
 
 
@@ -337,16 +342,26 @@ def _beyond_rounding(miss, cfs, durs, jerks) -> bool:
     """Whether the end misses the target state by more than the rounding of the sums: a few
     eps of the terms the pieces add up (|v| t, |a| t^2 / 2, |j| t^3 / 6 for the position, and
     so on) and of the largest state."""
+    return _miss_size(miss, cfs, durs, jerks) > 1.0
+
+
+def _miss_size(miss, cfs, durs, jerks) -> float:
+    """The end's miss in units of that rounding (:func:`_beyond_rounding`): the largest of
+    the three components' ratios."""
     eps = 8.0 * np.finfo(float).eps
     p, v, a = np.abs(cfs[:, 0]), np.abs(cfs[:, 1]), np.abs(2.0 * cfs[:, 2])
     j, t = np.abs(jerks), durs
     scale_a = a.max() + float(np.sum(j * t))
     scale_v = v.max() + float(np.sum(a * t + j * t * t / 2.0))
     scale_p = p.max() + float(np.sum(v * t + a * t * t / 2.0 + j * t ** 3 / 6.0))
-    return bool(abs(miss[0]) > eps * scale_p or abs(miss[1]) > eps * scale_v or abs(miss[2]) > eps * scale_a)
+
+    def ratio(m, scale):
+        return abs(m) / (eps * scale) if scale > 0 else (0.0 if m == 0 else np.inf)
+
+    return max(ratio(miss[0], scale_p), ratio(miss[1], scale_v), ratio(miss[2], scale_a))
 
 
-def _jerk_change(durs, jerks, J, miss, limit=True):
+def _jerk_change(durs, jerks, J, miss, a0=0.0, limit=True):
     """The change of the phases' jerks, of least weighted norm, that moves the end state by
     miss = (dp, dv, da) and pushes no phase past the jerk limit; None when the phases left
     below the limit cannot (with limit=False: the change ignoring the limit).
@@ -364,6 +379,10 @@ def _jerk_change(durs, jerks, J, miss, limit=True):
     M = np.vstack([t * (t * t / 6.0 + t * r / 2.0 + r * r / 2.0), t * (t / 2.0 + r), t])
     rhs = np.array([miss[0] / T ** 3, miss[1] / T ** 2, miss[2] / T])
     room = np.clip(1.0 - np.abs(jerks) / J, 0.0, 1.0) + 1e-3
+    # the acceleration at each phase's ends (from a0): a change that moves a phase's end
+    # acceleration by less than its resolution there is lost in the integration
+    a_ends = a0 + np.concatenate([[0.0], np.cumsum(jerks * durs)])
+    a_size = np.maximum(np.abs(a_ends[:-1]), np.abs(a_ends[1:]))
     free = np.ones(len(t), bool)
     while True:
         w = np.sqrt(t * room * free)
@@ -376,8 +395,13 @@ def _jerk_change(durs, jerks, J, miss, limit=True):
         after = np.abs(jerks + dj)
         over = free & (after > J) & (after > np.abs(jerks))
         # a change below the resolution of the phase's jerk (a phase at J = 5.6e7 changed by
-        # 1e-16 relative) is rounded away: the miss would stay, so that phase is held too
-        lost = free & (dj != 0.0) & (np.abs(dj) < 64.0 * np.spacing(np.abs(jerks)))
+        # 1e-16 relative) is rounded away: the miss would stay, so that phase is held too; so
+        # is one whose effect on the acceleration is below the acceleration's resolution there
+        # (a 2.9e-5 s coast between ramps to 2.4e9 under J = 6.8e14: its change of 1.7e-3
+        # moved the acceleration by 5e-8, under one ulp, and the miss of an hour-long C2
+        # connection stayed 1.5e-9 of the range, seed 3138)
+        lost = free & (dj != 0.0) & ((np.abs(dj) < 64.0 * np.spacing(np.abs(jerks)))
+                                     | (np.abs(dj) * durs < 64.0 * np.spacing(a_size)))
         if not (over | lost).any():
             return dj
         free &= ~(over | lost)

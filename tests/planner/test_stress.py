@@ -35,6 +35,9 @@ of full size (and their rad/deg and bounds checks), 6 C2 programs of 100-200 via
 
 from __future__ import annotations
 
+import sys
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, note, settings
@@ -43,7 +46,7 @@ from pydantic import ValidationError
 from planner.checks.bounds import rest_to_rest_time, va_lower_bound
 from planner.errors import InternalError, InvalidProblem, PlannerError
 from planner.plan import plan
-from planner.wire import PlanRequest, PlanResponse, plan_request
+from planner.wire import PUMA_EXAMPLE, PlanRequest, PlanResponse, plan_request
 from tests.helpers import stress as sg
 from tests.helpers.plans import assert_verified
 
@@ -314,17 +317,43 @@ def test_generated_problem_plans_the_same_time_in_rad_and_deg(seed):
     run_units(sg.generate(seed, sg.FAST), ("fast", seed))
 
 
-def test_a_plan_from_the_spline_states_the_verifier_refuses_gives_way_to_the_reports_construction():
+def test_an_hour_long_c2_connection_from_a_spline_state_ends_on_its_target():
     # found by the slow generated problems (seed 3138, C2, 4 via-points over an hour): a
     # connection from a spline state ended 7.9e-11 rad (1.2e-8 of the joint's range) off its
-    # target; the plan is now the report's construction's, verified, and says so
+    # target, its end correction changing the jerk of 2.9e-5 s coasts between ramps to
+    # 2.4e9 (scaled units), too little to move the acceleration there by one ulp; those
+    # phases are held now, and the plan of the spline states passes without a fallback
     case = sg.generate(3138, sg.FULL)
     run(case, ("full", 3138))
     p = plan(case.problem())
     assert p.verification.ok, p.verification.violations
-    assert any("report's construction" in n for n in p.notes), p.notes
-    # and the response says it too (report.notes)
-    body = plan_request(PlanRequest.model_validate(case.request("rad")))
+    assert p.notes == []
+
+
+def test_a_plan_from_the_spline_states_the_verifier_refuses_gives_way_to_the_reports_construction(monkeypatch):
+    # the safety net behind the spline states, with a fault put into them: every state 1 mrad
+    # off its via-point, so the real verifier refuses that plan; the report's construction
+    # plans it, verified, and the plan and the response say so
+    module = sys.modules["planner.plan"]  # (``planner.plan`` as an attribute is the function)
+    real = module._spline_starts
+
+    def off_the_via_points(*args, **kwargs):
+        out = []
+        for t, ps in real(*args, **kwargs):
+            d = np.zeros_like(ps.p_start)
+            d[1:-1] = 1e-3
+            out.append((t, replace(ps, cA=ps.cA + np.pad(d[..., None], ((0, 0), (0, 0), (0, 3))),
+                                   cB=ps.cB + np.pad(d[..., None], ((0, 0), (0, 0), (0, 3))),
+                                   p_start=ps.p_start + d, p_end=ps.p_end + d, pmin=ps.pmin + d, pmax=ps.pmax + d)))
+        return out
+
+    monkeypatch.setattr(module, "_spline_starts", off_the_via_points)
+    req = PlanRequest.model_validate({**PUMA_EXAMPLE, "sample_rate": 0, "dynamics": False})
+    p = plan(req.to_problem())
+    assert p.verification.ok, p.verification.violations
+    assert any("report's construction" in n and "via-point" in n for n in p.notes), p.notes
+    assert p.total_time == pytest.approx(13.921, abs=5e-4)  # the report's construction's time
+    body = plan_request(req)
     assert body.report.checks.ok and body.report.notes == p.notes
 
 
