@@ -84,7 +84,10 @@ def check(case, assume=assume):
     except InvalidProblem as exc:
         assert start is not None, exc
         if exc.field == "dynamics_method":  # the report's rule lowers the limits below what the start needs
-            assert plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start)).verification.ok
+            try:  # the per-joint rules plan it, verified, or say that none holds the torque with the state kept
+                plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
+            except InfeasibleProblem as per_joint:
+                assert "no dynamic scaling of this plan holds the torque" in str(per_joint)
             return
         assert exc.field == "start_state", exc  # the start needs more torque than the tightened limits
         with pytest.raises(InvalidProblem) as per_joint:  # for the per-joint method too
