@@ -413,9 +413,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     if len(via) < 2:
         raise InvalidProblem("all via-points are the same: there is no motion to plan", field="via_points")
     limits = (V, A, J)
-    t_built = time.perf_counter()
     built = _construct(problem, via, keep, index, limits, [])
-    cost = time.perf_counter() - t_built  # a lowered construction costs about as much again
     lb_joint, lb_sync, lb = bounds_of(user)  # the user's limits (the planner's are never above them)
     lowering = problem.dynamics and problem.dynamics_method == "joint" and built.dynamics.iterations > 0
 
@@ -431,7 +429,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     # improve on the plan it started from (its torque is in its own program: a faster OCQS
     # start rarely changes its answer, and costs as much again).
     if lowering and (refined is None or refined.kept != "refined"):
-        lowered = _lowered_candidates(problem, via, keep, index, limits, built, t_start + LOWERED_BUDGET, cost)
+        lowered = _lowered_candidates(problem, via, keep, index, limits, built)
         if lowered is not built:
             built = lowered
             built.traj.via_times = built.traj.via_times[:, index]
@@ -551,21 +549,27 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
 # joints whose torque the unscaled plan exceeds, A_j / K_j^e (J_j / K_j^(3e/2)) for these e
 # (docs/ALGORITHM.md, "Dynamics (III.7)": lowered limits).
 LOWERED_EXPONENTS = (2.0, 1.0)
-# s from the plan's start: a lowered construction that would end after it (by the first
-# construction's cost) is not started, and a note says so (the service's budget is 30 s by
-# default, and the refinement may come after)
-LOWERED_BUDGET = 8.0
+# Each lowered construction costs about what the first one and its rounds cost, which grows
+# with the torque samples: above this many (the unscaled plan's duration times the torque
+# rate) they are not built, and a note says so (a 100-via-point walk at 2 N m, 166,000
+# samples, took 6.6 s without them and 13.6 s with both; the service's budget is 30 s). A
+# count, not a clock: the same request gets the same plan on any machine.
+LOWERED_MAX_SAMPLES = 60_000
 
 
-def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built, deadline: float,
-                        cost: float) -> _Built:
+def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built) -> _Built:
     """The fastest verified of ``built`` and the constructions under lowered limits, each
-    with its own dynamic scaling, those that fit before ``deadline`` (each taking about
-    ``cost`` s); the report names them all (``candidates``)."""
+    with its own dynamic scaling (none above LOWERED_MAX_SAMPLES); the report names them all
+    (``candidates``)."""
     V, A, J = limits
     rep = built.dynamics
     K = np.maximum(np.asarray(rep.joint_scales, float), 1.0)
     if not (K > 1.0).any():
+        return built
+    samples = rep.unscaled_time * problem.torque_rate
+    if samples > LOWERED_MAX_SAMPLES:
+        built.notes = built.notes + [f"dynamics: no construction under lowered limits: the unscaled plan has "
+                                     f"{samples:,.0f} torque samples, more than {LOWERED_MAX_SAMPLES:,}"]
         return built
     best = built
     times = dict(rep.candidates)
@@ -573,13 +577,9 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
     ends = [np.abs(np.asarray(a, float)) / A for a in (problem.start_acceleration, problem.end_acceleration)
             if a is not None]
     floor = np.minimum(np.max(ends, axis=0), 1.0) if ends else 0.0
-    skipped = []
     for e in LOWERED_EXPONENTS:
         f = np.maximum(K ** -e, floor)
         name = f"lowered {e:g}"
-        if time.perf_counter() + cost > deadline:
-            skipped.append(name)
-            continue
         try:
             cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, lowered=True)
         except InfeasibleProblem:  # a gravity the lowered plan's path cannot hold: the others remain
@@ -589,10 +589,6 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
             cand.dynamics.lowered_acceleration = f.tolist()
             best = cand
     best.dynamics.candidates = times
-    if skipped:
-        best.notes = best.notes + [f"dynamics: the construction{'s' if len(skipped) > 1 else ''} under lowered limits "
-                                   f"({', '.join(skipped)}) not built: each would take about {cost:.1f} s, past "
-                                   f"{LOWERED_BUDGET:g} s from the plan's start"]
     best.dynamics.unscaled_time = rep.unscaled_time  # the joints' own limits' plan, as without them
     best.dynamics.global_scale, best.dynamics.global_time = rep.global_scale, rep.global_time
     best.dynamics.joint_scales = rep.joint_scales

@@ -97,13 +97,14 @@ def test_lowered_limits_construct_faster_plans_where_the_torque_binds_hard(limit
         assert p.total_time < TOPPRA_TIMES[limit]
 
 
-def test_lowered_constructions_past_their_budget_are_not_built_and_the_notes_say_so(monkeypatch):
-    # the module (``planner.plan`` as an attribute is the function)
-    monkeypatch.setattr(sys.modules["planner.plan"], "LOWERED_BUDGET", 0.0)
+def test_lowered_constructions_past_their_sample_count_are_not_built_and_the_notes_say_so(monkeypatch):
+    # the module (``planner.plan`` as an attribute is the function); 1,000 samples: the
+    # report's case at 2 N m has 13,418
+    monkeypatch.setattr(sys.modules["planner.plan"], "LOWERED_MAX_SAMPLES", 1000)
     p = puma(joint1(2.0))
     assert p.dynamics.lowered_acceleration is None and "lowered 2" not in p.dynamics.candidates
     assert p.total_time == pytest.approx(16.688, abs=5e-4)  # the per-joint rounds' plan alone
-    assert any("lowered limits (lowered 2, lowered 1) not built" in n for n in p.notes), p.notes
+    assert any("no construction under lowered limits" in n and "13,418 torque samples" in n for n in p.notes), p.notes
 
 
 def test_with_the_refinement_the_lowered_constructions_wait_for_it_to_fail():
