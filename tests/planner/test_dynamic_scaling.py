@@ -126,9 +126,8 @@ def moving_start(a_fraction, continuity="C2"):
 
 @pytest.mark.parametrize("method", ["joint", "report"])
 def test_a_moving_start_keeps_its_state_through_the_dynamic_scaling(method):
-    # III.7 time-scaled the start's pair (no duration: the caller's state) with the others:
-    # the report's plan left at 0.162 rad/s instead of 0.2 and was kept unverified. The
-    # boundary pairs are never scaled now, and every candidate passes the verifier.
+    # the start's pair (no duration: the caller's state) is never time-scaled with the others,
+    # and every candidate passes the verifier (the next test has the case that broke it)
     p = plan_verified(replace(moving_start(0.3), dynamics_method=method))
     assert p.dynamics.iterations > 0 or p.dynamics.lowered_acceleration is not None
     assert p.trajectory.evaluate(np.array([0.0]), 1)[0, 0] == pytest.approx(0.2, abs=1e-9)
@@ -156,7 +155,10 @@ def test_a_moving_start_the_reports_rule_cannot_keep_is_refused_naming_the_metho
 
 
 def test_a_moving_start_that_needs_more_torque_than_the_limit_is_refused_naming_it():
-    # joint 1 leaves at 0.8 of its acceleration limit: 3.05 N m at the start, over its 2 N m
+    # joint 1 leaves at 0.8 of its acceleration limit: 3.05 N m at the start, over its 2 N m.
+    # Before: the report's rule time-scaled the start's pair with its neighbours and its plan
+    # left at 0.162 rad/s where 0.2 was asked, returned unverified; the per-joint method
+    # refused the start as leaving the position bounds. No plan can leave this state.
     with pytest.raises(InvalidProblem) as e:
         plan(moving_start(0.8))
     assert e.value.field == "start_state" and "3.053 N m on joint1" in str(e.value)
