@@ -271,35 +271,6 @@ def edge_time(d, V, A):
     return np.where(d <= V * V / (2.0 * A), np.sqrt(2.0 * d / A), d / V + V / (2.0 * A))
 
 
-def window_time(x, V, A, start_rest: bool, end_rest: bool, slack: float) -> float:
-    """A lower bound on the time one joint takes from its pass of x[0] to its pass of x[-1]
-    through the values x in order (C1 limits V, A; docs/ALGORITHM.md, "Synchronised bound"):
-    at the window's edges the speed is free up to V unless the plan starts or ends there (at
-    rest); between the reversals inside, each stretch is rest to rest, except next to a first
-    (last) stretch within ``slack`` at a free edge, whose reversal's extreme may be the edge
-    itself. ``slack``: twice the verifier's via tolerance (stretches shortened by it,
-    reversals filtered at it)."""
-    e = turning_values(x, slack)
-    raw = np.abs(np.diff(e))
-    d = np.maximum(raw - slack, 0.0)
-    m = len(d)
-    if m == 0:
-        return 0.0
-    free0 = m >= 2 and not start_rest and raw[0] <= slack
-    free1 = m >= 2 and not end_rest and raw[-1] <= slack
-    total = 0.0
-    for k in range(m):
-        z0 = (not (k == 1 and free0)) if k > 0 else start_rest  # a zero-velocity instant there
-        z1 = (not (k == m - 2 and free1)) if k < m - 1 else end_rest
-        if z0 and z1:
-            total += float(rest_to_rest_time(d[k], V, A))
-        elif z0 or z1:
-            total += float(edge_time(d[k], V, A))
-        else:
-            total += float(d[k] / V)
-    return total
-
-
 def windows(n: int, turning_rows, span: int = 12) -> list[tuple[int, int]]:
     """The windows (a, b) of via indices the synchronised bound uses: every window of at most
     ``span`` segments (all of them when n is small), the windows between a joint's turning
@@ -409,7 +380,14 @@ def _window_stretches(x, wa, wb, slack, n):
 
 
 def _window_times(x, wa, wb, V, A, slack, n, J=None) -> np.ndarray:
-    """:func:`window_time` of one joint's values x for every window (wa[i], wb[i]); with J
+    """For every window (wa[i], wb[i]), a lower bound on the time one joint takes from its
+    pass of x[wa] to its pass of x[wb] through its values x in order (C1 limits V, A;
+    docs/ALGORITHM.md, "Synchronised bound"): at the window's edges the speed is free up to V
+    unless the plan starts or ends there (at rest); between the reversals inside, each
+    stretch is rest to rest, except next to a first (last) stretch within ``slack`` at a free
+    edge, whose reversal's extreme may be the edge itself (:func:`_window_stretches`).
+    ``slack``: twice the verifier's via tolerance (stretches shortened by it, reversals
+    filtered at it). With J
     (C2) a stretch between two zero-velocity instants takes :func:`stretch_time_c2` (the
     acceleration zero at the plan's start and end, free at reversals), while a stretch with
     a free speed at an edge keeps its C1 time (edge_time, d / V), which C2's limits only
@@ -439,7 +417,7 @@ def _window_chain_bound(via: np.ndarray, vlim, alim, span: int | None = None, jl
     shared instant (constrained mode), verified within the verifier's tolerances.
 
     Windows (a, b) of consecutive segments take every joint at least its window time
-    (:func:`window_time`); windows that do not overlap follow each other in time, so the
+    (:func:`_window_times`); windows that do not overlap follow each other in time, so the
     total is at least the largest sum of window times over a chain of disjoint windows, of
     any joints. That is the least sum of segment durations under all the window constraints
     (a longest path in their DAG: the constraints are differences of the via instants), so

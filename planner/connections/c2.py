@@ -69,11 +69,12 @@ class _Solver:
         # The size of a move is its distance or, when that is smaller, how far the end
         # states alone carry it (a connection back to its own start, d = 0, from v = 2.5
         # and a = 1200 spans 1e-2: solved unscaled it missed by 3e-9, 1.7e-7 V over 6 ms).
-        # (written out, without max() and calls: _excursion and _estimate, a third of the
-        # cost of a solve beside Ruckig's own)
+        # How far a state carries the joint while A and J bring it to rest, to a factor of a
+        # few: v^2 / A + |a|^3 / J^2 (written out, without max() or calls: they were a third
+        # of a solve's cost beside Ruckig's own).
         d = pb - pa if pb >= pa else pa - pb
         JJ = J * J
-        ea = va * va / A + (aa if aa >= 0.0 else -aa) ** 3 / JJ  # _excursion(va, aa, A, J)
+        ea = va * va / A + (aa if aa >= 0.0 else -aa) ** 3 / JJ
         eb = vb * vb / A + (ab if ab >= 0.0 else -ab) ** 3 / JJ
         size = d if d >= ea and d >= eb else (ea if ea >= eb else eb)
         s = 1.0 / size if 0.0 < size < SMALL else 1.0
@@ -150,12 +151,6 @@ class _Numerical(Exception):
 
 LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
 SHORT = 1e-2  # s: profiles estimated shorter than this are solved in a frame where they last about 1 s
-
-
-def _excursion(v, a, A, J) -> float:
-    """How far a state (v, a) travels while the limits A and J bring it to rest (to a factor
-    of a few): v^2 / A from the velocity, |a|^3 / J^2 from the acceleration."""
-    return v * v / A + abs(a) ** 3 / (J * J)
 
 
 def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
@@ -338,16 +333,10 @@ def _integrate(durs, jerks, pa, va, aa):
     return cfs, (p, v, a)
 
 
-def _beyond_rounding(miss, cfs, durs, jerks) -> bool:
-    """Whether the end misses the target state by more than the rounding of the sums: a few
-    eps of the terms the pieces add up (|v| t, |a| t^2 / 2, |j| t^3 / 6 for the position, and
-    so on) and of the largest state."""
-    return _miss_size(miss, cfs, durs, jerks) > 1.0
-
-
 def _miss_size(miss, cfs, durs, jerks) -> float:
-    """The end's miss in units of that rounding (:func:`_beyond_rounding`): the largest of
-    the three components' ratios."""
+    """The end's miss in units of the rounding of the sums (beyond it when above 1): a few
+    eps of the terms the pieces add up (|v| t, |a| t^2 / 2, |j| t^3 / 6 for the position, and
+    so on) and of the largest state; the largest of the three components' ratios."""
     eps = 8.0 * np.finfo(float).eps
     p, v, a = np.abs(cfs[:, 0]), np.abs(cfs[:, 1]), np.abs(2.0 * cfs[:, 2])
     j, t = np.abs(jerks), durs

@@ -8,9 +8,10 @@ kept, the pair of the first fit, the stop pair, the spline states, and "flying" 
 pass their via-point at a third or two thirds of V with zero acceleration), by the
 synchronised time of the two stretches the pair belongs to with Ruckig's connections, the
 joint's own at its next feasible duration (the same measure as the constrained search, eqs.
-42-45 replaced as in docs/ALGORITHM.md), in unconstrained mode by the joint's own time. Sweeps repeat while a
-sweep gains. The same choice serves C1 after the spline states (:data:`C1_CONNECTIONS`: the
-acceleration-limited connections' closed forms in place of Ruckig's).
+42-45 replaced as in docs/ALGORITHM.md), in unconstrained mode by the joint's own time.
+Sweeps repeat while a sweep gains. The same choice serves C1 after the spline states
+(:data:`C1_CONNECTIONS`: the acceleration-limited connections' closed forms in place of
+Ruckig's).
 """
 
 from __future__ import annotations
