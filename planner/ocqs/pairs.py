@@ -95,8 +95,8 @@ def build_pairs(coeffs: np.ndarray, h: np.ndarray, vlim, alim, jlim, lower, uppe
 
     Per pair this is :func:`peak_time` on both cubics (the first pair
     keeps its start, the last its end), :func:`planner.ocqs.scaling.scale_factor` on the kept
-    parts and the time scaling of eqs. (18)-(27), computed element by element by two
-    compiled kernels with the same operations; the roots and powers of K stay in numpy.
+    parts and the time scaling of eqs. (18)-(27), computed element by element by a compiled
+    kernel (:func:`pair_rows_kernel`) with numpy's operations.
     """
     m1 = coeffs.shape[0]
     n = (m1 + 1) // 3
@@ -118,16 +118,12 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
     need = np.ones((R, K), bool) if need is None else np.ascontiguousarray(need, bool)
     lim = [np.array(np.broadcast_to(np.asarray(x, float), (K,))) for x in (vlim, alim, jlim, lower, upper)]
     h = np.asarray(h, float)
-    loA, hiB, K1, K2, K3 = _contract(pc, h, rows, n, lim[0], lim[1], lim[2], need)
-    Kf = np.maximum(K1, np.maximum(np.sqrt(K2), np.cbrt(K3)))
-    Kf = np.where(Kf > K_MOVING, Kf, 0.0)
-    Ks = np.where(Kf > 0.0, Kf, 1.0)
-    powers = Ks[..., None] ** np.arange(4)
-    stop_via = np.zeros((0, K)) if via is None else np.asarray(via, float)
+    stop_via = np.zeros((0, K)) if via is None else np.ascontiguousarray(via, float)
     if ptol is None:
         ptol = bounds_tolerance(None, lim[3], lim[4])
     ptol = np.array(np.broadcast_to(np.asarray(ptol, float), (K,)))
-    out = _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lim[3], lim[4], ptol, stop_via, via is not None, need)
+    out = pair_rows_kernel(np.ascontiguousarray(pc, float), h, rows, n, *lim, ptol, stop_via, via is not None, need,
+                           EXPONENTS)
     return PairSet(*out[:12]), out[12]
 
 
@@ -137,6 +133,31 @@ def build_pair_rows(pc: np.ndarray, h: np.ndarray, rows: np.ndarray, n: int, vli
 # and below, and scaling such a pair by K^3 underflowed to a division by zero. The pair at
 # rest is always feasible: its connections carry whatever motion there is.
 K_MOVING = 1e-12
+EXPONENTS = np.arange(4.0)  # K^0 .. K^3: an argument, since LLVM folds pow(s, 2.0) to s * s, which numpy's pow is not
+
+
+@njit(cache=True)
+def pair_rows_kernel(pc, h, rows, n, vlim, alim, jlim, lower, upper, ptol, via, replace, need, exponents):
+    """:func:`build_pair_rows` compiled: the contraction, the factor K = max(K1, K2^(1/2),
+    K3^(1/3)) (0 below :data:`K_MOVING`: not moving) and the scaling, with numpy's
+    operations (NaN propagates through the maxima as in np.maximum); ``exponents`` is
+    :data:`EXPONENTS`."""
+    loA, hiB, K1, K2, K3 = _contract(pc, h, rows, n, vlim, alim, jlim, need)
+    R, K = K1.shape
+    Kf, Ks = np.empty((R, K)), np.empty((R, K))
+    powers = np.empty((R, K, 4))
+    for i in range(R):
+        for j in range(K):
+            b, c = np.sqrt(K2[i, j]), np.cbrt(K3[i, j])
+            m = np.nan if (b != b or c != c) else (b if b >= c else c)
+            a = K1[i, j]
+            m = np.nan if (a != a or m != m) else (a if a >= m else m)
+            f = m if m > K_MOVING else 0.0
+            s = f if f > 0.0 else 1.0
+            Kf[i, j], Ks[i, j] = f, s
+            for q in range(4):
+                powers[i, j, q] = s ** exponents[q]
+    return _scale(pc, h, rows, n, loA, hiB, Kf, Ks, powers, lower, upper, ptol, via, replace, need)
 
 
 @njit(cache=True, inline="always")

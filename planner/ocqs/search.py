@@ -27,10 +27,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
-from ..connections.c1 import constrained_total, min_time, min_time_scalar, next_feasible_scalar
+from ..connections.c1 import _constrained_total, constrained_total, min_time, min_time_scalar, next_feasible_scalar
 from ..tolerances import bounds_tolerance
-from .layout import ClampedSpline, knot_positions, knot_times
-from .pairs import PairSet, build_pair_rows, pair_coeffs, stop_pairs
+from .layout import ClampedSpline, _solve_kernel, knot_positions, knot_times
+from .pairs import EXPONENTS, PairSet, build_pair_rows, pair_coeffs, pair_rows_kernel, stop_pairs
 
 N_DIRECTIONS = 4  # (same, +), (same, -), (apart, +), (apart, -)
 MAX_PHASES = 8
@@ -118,57 +118,9 @@ class Fitter:
         return pairs.duration.sum(axis=0) + self.connection_times(pairs, cols).sum(axis=0)
 
 
-def _accept(fitter: Fitter, cur: PairSet, fitted: PairSet, fcols: np.ndarray, C: int, active: np.ndarray, mode: str,
-            live, rows):
-    """Replace kept pairs by better candidates, even pairs first, then odd ones (so that a
-    pair's neighbours are fixed while it is judged; only the pairs of one parity are
-    evaluated at a time).
-
-    Unconstrained mode judges a pair by its joint's own time: connection before + pair +
-    connection after. Constrained mode judges it by the synchronised time of the two
-    stretches it belongs to, S_{k-1} + S_k, where S is the slowest joint's stretch and
-    the joint's own stretch is taken at its next feasible duration (a fixed-duration
-    connection can have a gap); there one joint per pair changes at a time (the one that
-    gains most), in two sweeps, so the others' stretches stay fixed while it is judged.
-    The candidates are the fitted pairs ``fitted`` (len(rows), len(fcols)): column i is
-    candidate fcols[i] // N of joint fcols[i] % N (only the columns of active joints are
-    fitted), and the stop pair (candidate C-1); the kept pair is judged as one more
-    candidate (index C); joints whose search has ended (``active`` False) keep their
-    pairs. The judging runs in :func:`_accept_kernel`. ``cur`` is updated in place.
-    Returns it, the chosen candidate index (n, N), -1 where kept, and the pairs some
-    candidate improved.
-    """
-    n, N = cur.dA.shape
-    R = len(rows)
-    where = np.full(n, -1)
-    where[rows] = np.arange(R)  # position of a pair in the candidate arrays
-    cand6 = np.zeros((6, R, C * N))
-    for f, name in enumerate(("dA", "dB", "p_start", "v_start", "p_end", "v_end")):
-        cand6[f][:, fcols] = getattr(fitted, name)
-    cand6[:, :, (C - 1) * N:] = fitter.stop6[:, rows]
-    choice, improvable = _accept_kernel(cur.dA, cur.dB, cur.p_start, cur.v_start, cur.p_end, cur.v_end, cand6,
-                                        where, np.asarray(rows, np.int64), C, active, live, fitter.vlim,
-                                        fitter.alim, mode != "unconstrained")
-    k, j = np.nonzero(choice >= 0)
-    if k.size == 0:
-        return cur, choice, improvable
-    c = choice[k, j]
-    fit = c < C - 1
-    pos = np.full(C * N, -1)
-    pos[fcols] = np.arange(len(fcols))
-    kf, jf = k[fit], j[fit]
-    r, x = where[kf], pos[c[fit] * N + jf]
-    ks, js = k[~fit], j[~fit]
-    for name in ("cA", "cB", "pmin", "pmax", "vanished", "stop"):
-        a = getattr(cur, name)
-        a[kf, jf] = getattr(fitted, name)[r, x]
-        a[ks, js] = getattr(fitter.stops, name)[ks, js]
-    return cur, choice, improvable
-
-
 def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode: str = "constrained"):
-    """Initial fit, then (when enabled) the phased search. Returns the kept pairs (n, N)
-    and the per-joint statistics."""
+    """Initial fit, then (when enabled) the phased search (:func:`_search_kernel`, compiled).
+    Returns the kept pairs (n, N) and the per-joint statistics."""
     n, N = fitter.n, fitter.N
     cols = np.arange(N)
     zeros = np.zeros((n, N))
@@ -176,8 +128,8 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     initial = fitter.totals(kept, cols)
     progress = initial.copy() if mode == "unconstrained" else \
         np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
-    phases = np.zeros(N, int)
-    paths = np.ones(N, int)  # the initial fit is the first path
+    phases = np.zeros(N, np.int64)
+    paths = np.ones(N, np.int64)  # the initial fit is the first path
     if not enabled or n < 2:
         return kept, SearchStats(phases, paths, initial, initial.copy())
 
@@ -186,71 +138,189 @@ def run_search(fitter: Fitter, enabled: bool, theta_div: float, tol: float, mode
     # motion never comes near plan like no bounds (+-1e9 had planned 28 % slower than none).
     reach = 4.0 * np.ptp(fitter.via, axis=0) + theta_div
     span = np.minimum(np.where(np.isfinite(fitter.upper - fitter.lower), fitter.upper - fitter.lower, np.inf), reach)
-    o_same, o_apart = zeros.copy(), zeros.copy()
-    base_same, base_apart = o_same.copy(), o_apart.copy()
     theta_div = np.broadcast_to(np.asarray(theta_div, float), (N,)).copy()  # one step per joint
+    ends = fitter._spline_ends(cols)
+    ends = (zeros[0],) * 4 if ends is None else ends
+    spline = fitter.spline
+    _search_kernel(*(getattr(kept, f.name) for f in fields(PairSet)),
+                   *(getattr(fitter.stops, f.name) for f in fields(PairSet)), fitter.moving, fitter.base, spline.h,
+                   spline._ends, *spline._lu, *ends, fitter.vlim, fitter.alim, fitter.jlim, fitter.lower,
+                   fitter.upper, fitter.via, fitter.bounds_tol, theta_div, span, float(tol), progress,
+                   mode != "unconstrained", phases, paths, EXPONENTS)
+    return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
+
+
+@njit(cache=True)
+def _search_kernel(cA, dA, cB, dB, ps, vs, pe, ve, pmin, pmax, vanished, stop,
+                   s_cA, s_dA, s_cB, s_dB, s_ps, s_vs, s_pe, s_ve, s_pmin, s_pmax, s_vanished, s_stop,
+                   moving, base, h, ends6, swap, fact, dd, du, dl, v0, a0, v1, a1, vlim, alim, jlim, lower, upper,
+                   via, ptol, theta_div, span, tol, progress, constrained, phases, paths, exponents):
+    """The phased search of section III.6 on the kept pairs (``cA`` ... ``stop``, the fields
+    of a PairSet (n, N), updated in place); ``s_...`` are the stop pairs (with a moving
+    end's state in its row, ``moving`` where it is kept), the next arguments the Fitter's
+    layout, spline factors, spline end states, limits and bounds; ``progress`` the initial
+    totals. ``phases`` and ``paths`` are counted in place.
+
+    Every iteration shifts the outer knots of every live pair of every active joint in the
+    four directions (same +-, apart +-) by u * step, refits the spline as
+    :meth:`Fitter.fit` does (the shifted knots, the spline solve, the pairs' contraction and
+    scaling, a moving end's pair kept), and :func:`_accept_kernel` judges the candidates and
+    the stop pair. A pair no candidate improved for PATIENCE iterations rests until the next
+    phase; a joint's phase ends when no pair was exchanged or u passed its range (eq. 47),
+    its search when a phase after the first gains less than ``tol`` (or after MAX_PHASES);
+    a new round starts from theta_div while the previous one gained at least ``tol``
+    (MAX_ROUNDS at most)."""
+    n, N = dA.shape
+    C = N_DIRECTIONS + 1
+    signs = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 1.0], [0.0, -1.0]])  # (same, apart) per direction
+    o_same, o_apart = np.zeros((n, N)), np.zeros((n, N))
+    base_same, base_apart = o_same.copy(), o_apart.copy()
     step = theta_div.copy()
     u = np.ones(N)
-    active = np.ones(N, bool)
-    live = np.ones((n, N), bool)
-    idle = np.zeros((n, N), int)
+    active = np.ones(N, np.bool_)
+    live = np.ones((n, N), np.bool_)
+    idle = np.zeros((n, N), np.int64)
     total = progress.copy()
     phase_start = total.copy()
-    signs = np.array([[1, 0], [-1, 0], [0, 1], [0, -1]], float)  # (same, apart) per direction
-    C = N_DIRECTIONS + 1
-    allcols = np.tile(cols, N_DIRECTIONS)
-    rounds, round_start = 1, float(total.max())
+    stop6 = np.empty((6, n, N))
+    stop6[0], stop6[1], stop6[2], stop6[3], stop6[4], stop6[5] = s_dA, s_dB, s_ps, s_vs, s_pe, s_ve
+    any_moving = moving.any()
+    rounds, round_start = 1, total.max()
     for _ in range(100000):
         if not active.any():
             # A new round from theta_div while the previous one still gained (the
             # accepted pairs changed the neighbourhood every pair is judged in).
-            if rounds >= MAX_ROUNDS or round_start - float(total.max()) < tol:
+            if rounds >= MAX_ROUNDS or round_start - total.max() < tol:
                 break
-            rounds, round_start = rounds + 1, float(total.max())
+            rounds, round_start = rounds + 1, total.max()
             active[:] = True
-            step[:], u[:] = theta_div, 1
+            step[:] = theta_div
+            u[:] = 1.0
             live[:] = True
             idle[:] = 0
             base_same, base_apart = o_same.copy(), o_apart.copy()
             phase_start = total.copy()
-        d = (u * step)[None, :]
-        cs = np.concatenate([base_same + s[0] * d for s in signs], axis=1)
-        ca = np.concatenate([base_apart + s[1] * d for s in signs], axis=1)
-        rows = np.flatnonzero((live & active[None, :]).any(axis=1))
-        # Only the active joints' candidates can be taken (the others are not judged).
-        fcols = np.flatnonzero(active[allcols])
-        need = live[rows][:, allcols[fcols]]  # the (pair, joint) entries that are judged
-        fitted = fitter.fit(cs[:, fcols], ca[:, fcols], allcols[fcols], rows, need)
-        kept, choice, improvable = _accept(fitter, kept, fitted, fcols, C, active, mode, live, rows)
-        idle = np.where(improvable, 0, idle + 1)
-        live &= idle < PATIENCE
-        chosen_fit = (choice >= 0) & (choice < N_DIRECTIONS)
-        ci = np.clip(choice, 0, N_DIRECTIONS - 1)
-        o_same = np.where(chosen_fit, base_same + signs[ci, 0] * d, o_same)
-        o_apart = np.where(chosen_fit, base_apart + signs[ci, 1] * d, o_apart)
-        paths[active] += N_DIRECTIONS
-        new_total = fitter.totals(kept, cols) if mode == "unconstrained" else \
-            np.full(N, constrained_total(kept, fitter.vlim, fitter.alim))
-        exchanged = (choice >= 0).any(axis=0) & live.any(axis=0) & active
-        total = np.where(active, new_total, total)
-        u = np.where(exchanged, u + 1, u)
-        # The first phase of a round may go as far as the joint's range; a later phase
-        # refines between two increments of the one before (eq. 47), so 10 steps of it.
-        u_max = np.where(step >= theta_div, span / step, 10.0)
-        end_phase = active & (~exchanged | (u > u_max))
-        for j in np.flatnonzero(end_phase):
+        d = u * step
+        # the pairs with a live entry of an active joint, and the columns of the active
+        # joints' candidates (candidate c of joint j in column c * N + j)
+        rowmask = np.zeros(n, np.bool_)
+        for k in range(n):
+            for j in range(N):
+                if live[k, j] and active[j]:
+                    rowmask[k] = True
+        rows = np.flatnonzero(rowmask)
+        R = rows.shape[0]
+        fcols = np.flatnonzero(np.array([active[x % N] for x in range(N_DIRECTIONS * N)]))
+        Kc = fcols.shape[0]
+        cols = fcols % N
+        o_s, o_a = np.empty((n, Kc)), np.empty((n, Kc))
+        need = np.empty((R, Kc), np.bool_)
+        lo, hi, cV, cAl, cJ, ct = np.empty(Kc), np.empty(Kc), np.empty(Kc), np.empty(Kc), np.empty(Kc), np.empty(Kc)
+        e0, e1, e2, e3 = np.empty(Kc), np.empty(Kc), np.empty(Kc), np.empty(Kc)
+        cvia = np.empty((n, Kc))
+        for i in range(Kc):
+            c, j = fcols[i] // N, cols[i]
+            lo[i], hi[i], cV[i], cAl[i], cJ[i], ct[i] = lower[j], upper[j], vlim[j], alim[j], jlim[j], ptol[j]
+            e0[i], e1[i], e2[i], e3[i] = v0[j], a0[j], v1[j], a1[j]
+            for k in range(n):
+                o_s[k, i] = base_same[k, j] + signs[c, 0] * d[j]
+                o_a[k, i] = base_apart[k, j] + signs[c, 1] * d[j]
+                cvia[k, i] = via[k, j]
+            for r in range(R):
+                need[r, i] = live[rows[r], j]
+        # the fit (Fitter.fit)
+        th = _shifted_knots(base, cols, o_s, o_a, lo, hi)
+        M = _solve_kernel(th, h, ends6, swap, fact, dd, du, dl, e0, e1, e2, e3)
+        pc = pair_coeffs(th, M, h, rows)
+        f_cA, f_dA, f_cB, f_dB, f_ps, f_vs, f_pe, f_ve, f_pmin, f_pmax, f_van, f_stop, _ = pair_rows_kernel(
+            pc, h, rows, n, cV, cAl, cJ, lo, hi, ct, cvia, True, need, exponents)
+        if any_moving:  # a moving start's or end's pair is its state
+            for r in range(R):
+                k = rows[r]
+                for i in range(Kc):
+                    j = cols[i]
+                    if moving[k, j]:
+                        f_cA[r, i], f_dA[r, i], f_cB[r, i], f_dB[r, i] = s_cA[k, j], s_dA[k, j], s_cB[k, j], s_dB[k, j]
+                        f_ps[r, i], f_vs[r, i], f_pe[r, i], f_ve[r, i] = s_ps[k, j], s_vs[k, j], s_pe[k, j], s_ve[k, j]
+                        f_pmin[r, i], f_pmax[r, i] = s_pmin[k, j], s_pmax[k, j]
+                        f_van[r, i], f_stop[r, i] = s_vanished[k, j], s_stop[k, j]
+        # the judgement: the candidates, then the stop pair (candidate C - 1), kept pair C
+        where = np.full(n, -1, np.int64)
+        for r in range(R):
+            where[rows[r]] = r
+        cand = np.zeros((6, R, C * N))
+        for r in range(R):
+            for i in range(Kc):
+                x = fcols[i]
+                cand[0, r, x], cand[1, r, x], cand[2, r, x] = f_dA[r, i], f_dB[r, i], f_ps[r, i]
+                cand[3, r, x], cand[4, r, x], cand[5, r, x] = f_vs[r, i], f_pe[r, i], f_ve[r, i]
+            for f in range(6):
+                for j in range(N):
+                    cand[f, r, (C - 1) * N + j] = stop6[f, rows[r], j]
+        choice, improvable = _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, vlim, alim,
+                                            constrained)
+        pos = np.full(C * N, -1, np.int64)
+        for i in range(Kc):
+            pos[fcols[i]] = i
+        for k in range(n):
+            for j in range(N):
+                c = choice[k, j]
+                if c >= 0 and c < C - 1:  # (the kernel took the durations and end states)
+                    r, i = where[k], pos[c * N + j]
+                    cA[k, j], cB[k, j] = f_cA[r, i], f_cB[r, i]
+                    pmin[k, j], pmax[k, j], vanished[k, j], stop[k, j] = f_pmin[r, i], f_pmax[r, i], f_van[r, i], \
+                        f_stop[r, i]
+                elif c == C - 1:
+                    cA[k, j], cB[k, j] = s_cA[k, j], s_cB[k, j]
+                    pmin[k, j], pmax[k, j], vanished[k, j], stop[k, j] = s_pmin[k, j], s_pmax[k, j], \
+                        s_vanished[k, j], s_stop[k, j]
+        # the phases
+        for k in range(n):
+            for j in range(N):
+                idle[k, j] = 0 if improvable[k, j] else idle[k, j] + 1
+                live[k, j] = live[k, j] and idle[k, j] < PATIENCE
+                c = choice[k, j]
+                if c >= 0 and c < N_DIRECTIONS:
+                    o_same[k, j] = base_same[k, j] + signs[c, 0] * d[j]
+                    o_apart[k, j] = base_apart[k, j] + signs[c, 1] * d[j]
+        synced = _constrained_total(dA, dB, ps, vs, pe, ve, vlim, alim) if constrained else 0.0
+        for j in range(N):
+            if not active[j]:
+                continue
+            paths[j] += N_DIRECTIONS
+            exchanged, alive = False, False
+            for k in range(n):
+                exchanged = exchanged or choice[k, j] >= 0
+                alive = alive or live[k, j]
+            exchanged = exchanged and alive
+            if constrained:
+                total[j] = synced
+            else:  # the joint's own time: its pairs, then its connections (Fitter.totals)
+                sd, sc = 0.0, 0.0
+                for k in range(n):
+                    sd += dA[k, j] + dB[k, j]
+                for k in range(n - 1):
+                    sc += min_time_scalar(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], vlim[j], alim[j])
+                total[j] = sd + sc
+            if exchanged:
+                u[j] += 1.0
+            # The first phase of a round may go as far as the joint's range; a later phase
+            # refines between two increments of the one before (eq. 47), so 10 steps of it.
+            u_max = span[j] / step[j] if step[j] >= theta_div[j] else 10.0
+            if exchanged and not u[j] > u_max:
+                continue
             phases[j] += 1
             gain = phase_start[j] - total[j]
             if (phases[j] >= 2 and gain < tol) or phases[j] >= MAX_PHASES:
                 active[j] = False
                 continue
             step[j] /= 10.0
-            u[j] = 1
-            live[:, j] = True
-            idle[:, j] = 0
-            base_same[:, j], base_apart[:, j] = o_same[:, j], o_apart[:, j]
+            u[j] = 1.0
+            for k in range(n):
+                live[k, j] = True
+                idle[k, j] = 0
+                base_same[k, j], base_apart[k, j] = o_same[k, j], o_apart[k, j]
             phase_start[j] = total[j]
-    return kept, SearchStats(phases, paths, initial, fitter.totals(kept, cols))
 
 
 @njit(cache=True)
@@ -290,7 +360,7 @@ def _others_max(st, k, j, N):
 
 @njit(cache=True)
 def _accept_kernel(dA, dB, ps, vs, pe, ve, cand, where, rows, C, active, live, V, A, constrained):
-    """The decisions of :func:`_accept` (one connection at a time, compiled).
+    """The decisions of one iteration of :func:`_search_kernel` (one connection at a time).
 
     ``dA, dB, ps, vs, pe, ve`` (n, N): durations and end states of the kept pairs, updated
     in place; ``cand`` (6, len(rows), C*N): the same of the candidates (candidate c of
