@@ -20,8 +20,10 @@ import heapq
 from typing import NamedTuple
 
 import numpy as np
+from numba import njit
 from scipy.interpolate import CubicSpline
 
+from ..connections.c1 import min_time_scalar
 from ..connections.c1 import min_time_scalar as c1_min_time
 from ..connections.c1 import next_feasible_scalar as c1_next_feasible
 from ..connections.c2 import duration, min_time, pair_accelerations
@@ -130,33 +132,37 @@ class _Pair:
     __slots__ = ("ps", "vs", "as_", "pe", "ve", "ae", "before", "after", "src", "idx")
 
     def __init__(self, row: tuple, k: int, j: int, src: int):
-        self.ps, self.vs, self.as_, self.pe, self.ve, self.ae, self.before, self.after = (x[k][j] for x in row)
+        ps, vs, as_, pe, ve, ae, before, after = row
+        self.ps, self.vs, self.as_, self.pe = ps[k][j], vs[k][j], as_[k][j], pe[k][j]
+        self.ve, self.ae, self.before, self.after = ve[k][j], ae[k][j], before[k][j], after[k][j]
         self.src, self.idx = src, (k, j)
 
 
-def _rows(ps: PairSet) -> tuple:
-    """A PairSet's start and end states and its times before and after the via-points, as
-    nested lists of floats (n, N) each, computed at once for every pair (:class:`_Pair`)."""
+def _states(ps: PairSet) -> np.ndarray:
+    """A PairSet's start and end states and its times before and after the via-points,
+    (8, n, N): p, v, a at the start, p, v, a at the end, before, after (:class:`_Pair`)."""
     a_start, a_end = pair_accelerations(ps)
-    return tuple(np.asarray(x, float).tolist() for x in (ps.p_start, ps.v_start, a_start, ps.p_end, ps.v_end,
-                                                          a_end, ps.before_via(), ps.after_via()))
+    return np.array([ps.p_start, ps.v_start, a_start, ps.p_end, ps.v_end, a_end, ps.before_via(), ps.after_via()],
+                    float)
 
 
 class Connections(NamedTuple):
     """The connections a selection times its stretches with, all (pa, va, aa, pb, vb, ab, V, A,
-    J) as Ruckig's: ``min_time``, ``duration`` (T first: the feasible duration for T) and
-    ``below`` (at most min_time, cheaper: prunes candidates)."""
+    J) as Ruckig's: ``min_time``, ``duration`` (T first: the feasible duration for T); and a
+    bound of min_time that prunes candidates: the acceleration-limited connection's minimum
+    duration times ``below`` (:func:`_bounds_below`), which is min_time itself when
+    ``below_is_min_time``."""
 
     min_time: object
     duration: object
-    below: object
+    below: float
+    below_is_min_time: bool
 
 
-def _c2_below(pa, va, aa, pb, vb, ab, V, A, J) -> float:
-    """At most the jerk-limited connection's minimum duration: the acceleration-limited one's
-    (a jerk-limited connection is one of the double integrator's under the same V and A),
-    less a relative 1e-9 for Ruckig's precision."""
-    return c1_min_time(pa, va, pb, vb, V, A) * (1.0 - 1e-9)
+# C2: a jerk-limited connection is one of the double integrator's under the same V and A, so
+# the acceleration-limited one's minimum duration is a bound of it, less a relative 1e-9 for
+# Ruckig's precision
+C2_BELOW = 1.0 - 1e-9
 
 
 def _c1_min_time(pa, va, aa, pb, vb, ab, V, A, J) -> float:
@@ -170,8 +176,33 @@ def _c1_duration(T, pa, va, aa, pb, vb, ab, V, A, J) -> float:
     return t
 
 
-C2_CONNECTIONS = Connections(min_time, duration, _c2_below)
-C1_CONNECTIONS = Connections(_c1_min_time, _c1_duration, _c1_min_time)
+C2_CONNECTIONS = Connections(min_time, duration, C2_BELOW, False)
+C1_CONNECTIONS = Connections(_c1_min_time, _c1_duration, 1.0, True)
+
+
+@njit(cache=True)
+def _bounds_below(states, k, j, prev, nxt, V, A, factor, constrained, o_prev, o_next):
+    """For every option s of pair k of joint j (``states`` (8, n, N, S): the options'
+    :func:`_states`), a lower bound of its cost in :func:`select_pairs`: the stretches k - 1
+    (from the kept option ``prev`` of pair k - 1) and k (to ``nxt`` of pair k + 1) timed with
+    the acceleration-limited connections' minimum durations times ``factor``, and in
+    constrained mode at least the other joints' stretches ``o_prev``, ``o_next``."""
+    n, S = states.shape[1], states.shape[3]
+    out = np.empty(S)
+    for s in range(S):
+        total = 0.0
+        if k >= 1:
+            own = states[7, k - 1, j, prev] + min_time_scalar(states[3, k - 1, j, prev], states[4, k - 1, j, prev],
+                                                              states[0, k, j, s], states[1, k, j, s], V, A) * factor \
+                + states[6, k, j, s]
+            total += (o_prev if o_prev > own else own) if constrained else own
+        if k <= n - 2:
+            own = states[7, k, j, s] + min_time_scalar(states[3, k, j, s], states[4, k, j, s], states[0, k + 1, j, nxt],
+                                                       states[1, k + 1, j, nxt], V, A) * factor \
+                + states[6, k + 1, j, nxt]
+            total += (o_next if o_next > own else own) if constrained else own
+        out[s] = total
+    return out
 
 
 def _others_max(row: list[float], j: int) -> float:
@@ -188,10 +219,12 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
     # several times more
     vlim, alim, jlim = (np.asarray(x, float).tolist() for x in (vlim, alim, jlim))
     # a bound that is the minimum durations themselves (C1) is not computed twice
-    first_tier = 1 if connections.below is connections.min_time else 0
+    first_tier = 1 if connections.below_is_min_time else 0
+    constrained = mode != "unconstrained"
     n, N = start.dA.shape
     sets = [start] + list(candidates) + list(extra)
-    rows = [_rows(s) for s in sets]
+    states = np.ascontiguousarray(np.stack([_states(s) for s in sets], axis=-1))  # (8, n, N, S)
+    rows = [tuple(x.tolist()) for x in np.moveaxis(states, -1, 0)]
     opts = [[[_Pair(r, k, j, i) for i, r in enumerate(rows)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
 
@@ -208,10 +241,6 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 t = np.inf
             shortest[key] = t
         return t
-
-    def conn_below(a: _Pair, b: _Pair, j: int) -> float:
-        """At most the connection's minimum duration (``connections.below``): only prunes."""
-        return connections.below(a.pe, a.ve, a.ae, b.ps, b.vs, b.as_, vlim[j], alim[j], jlim[j])
 
     def stretch(k: int, j: int, a: _Pair, b: _Pair) -> float:
         return a.after + conn(a, b, j) + b.before
@@ -267,15 +296,6 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                         return sum(stretch(kk, j, *ends(c, kk)) for kk in sides)
                     return sum(synced(j, *ends(c, kk), others[kk], exact) for kk in sides)
 
-                def cost_below(c: _Pair) -> float:
-                    """A lower bound of cost(c) without Ruckig (conn_below for conn)."""
-                    total = 0.0
-                    for kk in sides:
-                        a, b = ends(c, kk)
-                        own = a.after + conn_below(a, b, j) + b.before
-                        total += own if mode == "unconstrained" else max(own, others[kk])
-                    return total
-
                 if mode != "unconstrained" and not sides:
                     continue
                 base = cost(cur[k][j])
@@ -289,12 +309,11 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 # of a lower bound of their cost, first without Ruckig (cost_below), then from
                 # Ruckig's minimum durations (no fixed-duration solve), and judged exactly,
                 # until no bound left can reach the best found.
-                heap = []
-                for c in opts[k][j]:
-                    if c is not cur[k][j]:
-                        lo = cost_below(c)
-                        if lo < floor:
-                            heap.append((lo, first_tier, c.src))
+                mine = cur[k][j].src
+                below = _bounds_below(states, k, j, cur[k - 1][j].src if k > 0 else 0,
+                                      cur[k + 1][j].src if k < n - 1 else 0, vlim[j], alim[j], connections.below,
+                                      constrained, others.get(k - 1, 0.0), others.get(k, 0.0)).tolist()
+                heap = [(lo, first_tier, i) for i, lo in enumerate(below) if i != mine and lo < floor]
                 heapq.heapify(heap)
                 best = None
                 while heap:
@@ -322,6 +341,6 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
             break
     src = np.array([[cur[k][j].src for j in range(N)] for k in range(n)])
     out = sets[0]
-    for i in range(1, len(sets)):
+    for i in np.unique(src[src > 0]).tolist():  # (a set no pair was taken from changes nothing)
         out = out.select(src == i, sets[i])
-    return out
+    return out.select(np.zeros((n, N), bool), out) if out is sets[0] else out  # a new PairSet either way
