@@ -32,17 +32,16 @@ SMALL = 1e-2  # a move shorter than this (in position units) is solved scaled up
 
 _OK = (Result.Working, Result.Finished)
 _IN = 1.0 - 1e-12
+_INSIDE = 1.0 - 1e-6  # of V: a state this far inside cannot make Ruckig brake first (see _Solver.solve)
 
 
 class Profile(NamedTuple):
-    """A Ruckig profile in the caller's units: seven phases of constant jerk."""
+    """A Ruckig profile in the caller's units: seven phases of constant jerk (Python floats:
+    the scalar code that uses them runs several times slower on numpy arrays of seven)."""
 
     duration: float
-    t: np.ndarray  # phase durations
-    j: np.ndarray  # phase jerks
-    p: np.ndarray  # states at the phase starts
-    v: np.ndarray
-    a: np.ndarray
+    t: list  # phase durations
+    j: list  # phase jerks
 
 
 class _Solver:
@@ -51,10 +50,11 @@ class _Solver:
     def __init__(self):
         self.otg = Ruckig(1)
         self.inp = InputParameter(1)
+        self.inp.current_position = [0.0]  # every connection is solved from the origin
         self.traj = Trajectory(1)  # overwritten by every calculation; what is kept is copied out
 
     def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None, full: bool = True) -> Profile | float:
-        """Ruckig's profile (``full``) or only its duration (no arrays built: what the
+        """Ruckig's profile (``full``) or only its duration (no lists built: what the
         minimum durations and the synchronisation ask for, the same solve)."""
         # Ruckig rejects a state on its limit by a rounding error; pull such states inside
         # by 1e-12 relative (far below the verifier's continuity tolerance).
@@ -74,24 +74,40 @@ class _Solver:
         # of a solve's cost beside Ruckig's own).
         d = pb - pa if pb >= pa else pa - pb
         JJ = J * J
-        ea = va * va / A + (aa if aa >= 0.0 else -aa) ** 3 / JJ
-        eb = vb * vb / A + (ab if ab >= 0.0 else -ab) ** 3 / JJ
+        ua = aa if aa >= 0.0 else -aa
+        ub = ab if ab >= 0.0 else -ab
+        ea = va * va / A + ua ** 3 / JJ
+        eb = vb * vb / A + ub ** 3 / JJ
         size = d if d >= ea and d >= eb else (ea if ea >= eb else eb)
         s = 1.0 / size if 0.0 < size < SMALL else 1.0
         # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
         # Python enum does not even name): a long connection is solved in a faster time
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
         # and jerks by sigma^3 in that frame, and the profile maps back exactly.
-        est = _estimate(d, va, vb, aa, ab, V, A, J)
+        # The time scale of the connection: the longest of the times the velocity,
+        # acceleration and jerk limits alone need for the distance, plus what the end states
+        # cost. (A cruise term such as 2 V / A would be wrong by orders when V is never
+        # reached: a 3e-11 move under V / A = 1e6 was put in a frame a million times too
+        # slow, and Ruckig failed there.)
+        x, y, z = d / V, 2.0 * math.sqrt(d / A), 2.0 * (d / (2.0 * J)) ** (1.0 / 3.0)
+        est = ((x if x >= y and x >= z else (y if y >= z else z))
+               + ((va if va >= 0.0 else -va) + (vb if vb >= 0.0 else -vb)) / A + (ua + ub) / J)
         if T and est < T:
             est = T
         # A short connection is solved in a time frame where it lasts about one unit: of the
         # connections of a 1000-via-point walk estimated at 1e-4 to 1e-3 s, Ruckig failed a
         # third in the caller's frame (and solved every one in that frame on the retry below).
         sigma = est if 0.0 < est < SHORT else (est / LONG if est > LONG else 1.0)
+        # Ruckig brakes first (the start state drives the velocity past V under the jerk
+        # limit; there is then no connection within the limits) only when |v| + a^2 / (2 J)
+        # exceeds V (its BrakeProfile): a state clearly inside needs no look at its profile.
+        # (The target's side is held to the same, as Ruckig's "accel" profile would be.)
+        vm = V * _INSIDE
+        inside = (va if va >= 0.0 else -va) + aa * aa / (2.0 * J) <= vm and \
+            (vb if vb >= 0.0 else -vb) + ab * ab / (2.0 * J) <= vm
         for _ in range(4):
             try:
-                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full)
+                return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full, inside)
             except _TooLong:
                 sigma *= 100.0
             except _Numerical as exc:
@@ -100,19 +116,24 @@ class _Solver:
                 # the same problem in time frames where it lasts about one unit is solved.
                 for frame in (f for f in (est, 10.0 * est, 0.1 * est) if f != sigma):
                     try:
-                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame, full)
+                        return self._solve(pa, va, aa, pb, vb, ab, V, A, J, T, s, frame, full, inside)
                     except (_Numerical, _TooLong):
                         continue
                 raise NoConnection(str(exc)) from None
         raise NoConnection(f"no jerk-limited connection: Ruckig cannot represent a profile of "
                            f"{est:.3g} s even in a time frame {sigma:.3g} x faster")
 
-    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full=True) -> Profile | float:
+    def _solve(self, pa, va, aa, pb, vb, ab, V, A, J, T, s, sigma, full=True, inside=False) -> Profile | float:
         inp = self.inp
-        sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
-        inp.current_position, inp.current_velocity, inp.current_acceleration = [0.0], [va * sv], [aa * sa]
-        inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
-        inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
+        if s == 1.0 and sigma == 1.0:  # the caller's frame (x * 1.0 is x: the same numbers)
+            inp.current_velocity, inp.current_acceleration = [va], [aa]
+            inp.target_position, inp.target_velocity, inp.target_acceleration = [pb - pa], [vb], [ab]
+            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V], [A], [J]
+        else:
+            sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
+            inp.current_velocity, inp.current_acceleration = [va * sv], [aa * sa]
+            inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
+            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
         inp.minimum_duration = None if T is None else float(T) / sigma
         traj = self.traj
         try:
@@ -123,22 +144,23 @@ class _Solver:
             if "-101" in str(exc):
                 raise _TooLong from None
             raise _Numerical(f"no jerk-limited connection: Ruckig: {exc}") from None
-        prof = traj.profiles[0][0]
-        if r in _OK and (prof.brake.duration > 0 or prof.accel.duration > 0):
-            # Ruckig had to brake first: the start (or target) state drives the velocity
-            # past its limit under the jerk limit, so no connection within the limits exists
-            raise NoConnection(f"no jerk-limited connection from (v={va:.6g}, a={aa:.6g}) to (v={vb:.6g}, "
-                               f"a={ab:.6g}) within V={V:.6g} under J={J:.6g}")
         if r not in _OK:
             raise _Numerical(f"no jerk-limited connection from (p={pa:.6g}, v={va:.6g}, a={aa:.6g}) to "
-                               f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
-                               f"({r})")
+                             f"(p={pb:.6g}, v={vb:.6g}, a={ab:.6g}) under V={V:.6g}, A={A:.6g}, J={J:.6g} "
+                             f"({r})")
+        if full or not inside:
+            prof = traj.profiles[0][0]
+            if prof.brake.duration > 0 or prof.accel.duration > 0:
+                # Ruckig had to brake first: the start (or target) state drives the velocity
+                # past its limit under the jerk limit, so no connection within the limits exists
+                raise NoConnection(f"no jerk-limited connection from (v={va:.6g}, a={aa:.6g}) to (v={vb:.6g}, "
+                                   f"a={ab:.6g}) within V={V:.6g} under J={J:.6g}")
         if not full:
             return float(traj.duration) * sigma
-        f = 1.0 / s
-        return Profile(float(traj.duration) * sigma, np.array(prof.t[:7]) * sigma,
-                       np.array(prof.j[:7]) * (f / sigma ** 3), pa + np.array(prof.p[:7]) * f,
-                       np.array(prof.v[:7]) * (f / sigma), np.array(prof.a[:7]) * (f / sigma ** 2))
+        if s == 1.0 and sigma == 1.0:
+            return Profile(float(traj.duration), list(prof.t), list(prof.j))
+        g = (1.0 / s) / sigma ** 3
+        return Profile(float(traj.duration) * sigma, [x * sigma for x in prof.t], [x * g for x in prof.j])
 
 
 class _TooLong(Exception):
@@ -151,16 +173,6 @@ class _Numerical(Exception):
 
 LONG = 1000.0  # s: profiles estimated longer than this are solved in a faster time frame
 SHORT = 1e-2  # s: profiles estimated shorter than this are solved in a frame where they last about 1 s
-
-
-def _estimate(d, va, vb, aa, ab, V, A, J) -> float:
-    """The time scale of a connection: the longest of the times the velocity, acceleration
-    and jerk limits alone need for the distance, plus what the end states cost. (A cruise
-    term such as 2 V / A would be wrong by orders when V is never reached: a 3e-11 move under
-    V / A = 1e6 was put in a frame a million times too slow, and Ruckig failed there.)"""
-    x, y, z = d / V, 2.0 * math.sqrt(d / A), 2.0 * (d / (2.0 * J)) ** (1.0 / 3.0)
-    return ((x if x >= y and x >= z else (y if y >= z else z))
-            + (abs(va) + abs(vb)) / A + (abs(aa) + abs(ab)) / J)
 
 
 _local = threading.local()  # one Ruckig instance per thread: its buffers are reused per call
@@ -199,8 +211,6 @@ def min_time(pa, va, aa, pb, vb, ab, V, A, J) -> float:
     return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None, full=False)
 
 
-
-
 def _profile(T, pa, va, aa, pb, vb, ab, V, A, J) -> Profile:
     if T > 0 and va == vb == aa == ab == 0.0:
         # Rest to rest: the shortest move slowed down to T (t -> c t divides v, a, j by c,
@@ -209,7 +219,10 @@ def _profile(T, pa, va, aa, pb, vb, ab, V, A, J) -> Profile:
         # J = 0.004 one swung 24,000 rad out and back).
         fast = _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, None)
         c = T / fast.duration if fast.duration > 0 else 1.0
-        return fast if c <= 1.0 else Profile(T, fast.t * c, fast.j / c ** 3, fast.p, fast.v / c, fast.a / c ** 2)
+        if c <= 1.0:
+            return fast
+        c3 = c ** 3
+        return Profile(T, [t * c for t in fast.t], [j / c3 for j in fast.j])
     return _solver().solve(pa, va, aa, pb, vb, ab, V, A, J, T if T > 0 else None)
 
 
@@ -247,20 +260,24 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
         if abs(miss2) >= abs(miss) or abs(again.duration - prof.duration) > 1e-9 * (1.0 + prof.duration):
             break
         prof, aim, miss = again, aim + miss, miss2
-    keep = [i for i in range(7) if prof.t[i] > 0]
-    if not keep:
+    # (The phases are lists of Python floats down to the returned arrays: numpy's per-call
+    # cost on seven numbers was most of a connection's, and its sums are reproduced by _sum.)
+    durs = [t for t in prof.t if t > 0]
+    if not durs:
         return np.array([0.0]), np.array([[pa, va, aa / 2.0, 0.0]]), prof.duration
-    durs = np.array([prof.t[i] for i in keep])
-    jerks = np.array([prof.j[i] for i in keep])
+    jerks = [j for t, j in zip(prof.t, prof.j) if t > 0]
     # The phases must add up to the duration the synchronisation uses: the trajectory's
     # builder anchors the last piece at the via instant and would take up a difference
     # (1e-12 s from Ruckig) by shifting that piece's origin, i.e. a jump of J x 1e-12 in
     # acceleration. The longest phase absorbs it (preferably one of constant acceleration).
-    flat = np.flatnonzero(jerks == 0.0)
-    i_long = int(flat[np.argmax(durs[flat])]) if len(flat) else int(np.argmax(durs))
+    flat = [i for i, j in enumerate(jerks) if j == 0.0]
+    i_long = flat[_argmax([durs[i] for i in flat])] if flat else _argmax(durs)
     total = float(T) if T > 0 and abs(prof.duration - T) <= 1e-9 * T else prof.duration
-    durs[i_long] += total - durs.sum()
-    durs, jerks = _at_least_three(durs, jerks)
+    durs[i_long] += total - _sum(durs)
+    while len(durs) < 3:
+        # the longest halved until there are at least three phases (three jerks are what the
+        # end state's three components need)
+        durs, jerks = _split(durs, jerks, _argmax(durs), 2)
     # Ruckig's phase durations are exact to about 1e-12 s and its positions to about 1e-8
     # absolutely, so the pieces integrated exactly from the start state end off the target
     # state: by J x 1e-12 in acceleration (a stiff jerk limit, J / A of 1e5 and more, showed
@@ -273,29 +290,65 @@ def profile(T, pa, va, aa, pb, vb, ab, V, A, J):
     best = None  # (size of the miss against its rounding, phases, jerks, pieces): the least kept
     for _ in range(5):
         cfs, end = _integrate(durs, jerks, pa, va, aa)
-        miss = np.array([pb - end[0], vb - end[1], ab - end[2]])
+        miss = (pb - end[0], vb - end[1], ab - end[2])
         size = _miss_size(miss, cfs, durs, jerks)
         if best is None or size < best[0]:
             best = (size, durs, jerks, cfs)
         if size <= 1.0:
             break
-        dj = _jerk_change(durs, jerks, J, miss, aa)
+        dj = _jerk_change(np.array(durs), np.array(jerks), J, miss, aa)
         if dj is None and len(durs) <= P_MAX - 2:
             # fewer than three phases with room below the jerk limit (a profile at the limit
             # but for one coasting phase): that phase, split in three, takes the change
             durs, jerks = _split_roomiest(durs, jerks, J)
-            dj = _jerk_change(durs, jerks, J, miss, aa)
+            dj = _jerk_change(np.array(durs), np.array(jerks), J, miss, aa)
         if dj is None:
-            dj = _jerk_change(durs, jerks, J, miss, aa, limit=False)
+            dj = _jerk_change(np.array(durs), np.array(jerks), J, miss, aa, limit=False)
         if dj is None:
             break  # degenerate phases: the verifier judges what is left
-        jerks = jerks + dj
+        jerks = [j + d for j, d in zip(jerks, dj.tolist())]
     # The corrections do not always converge where the state's own rounding is coarse (J / A
     # of 5e5: each change moved the miss about, never below): the iterate that missed least is
     # returned, its pieces integrated from its own phases (pieces from before a split came
     # back with the phases after it, 5 for 7: a crash found by the drawn problems).
     _, durs, jerks, cfs = best
-    return durs, cfs, total
+    return np.array(durs, float), np.array(cfs, float), total
+
+
+def _argmax(xs) -> int:
+    """The index of the first largest of xs (np.argmax)."""
+    i, m = 0, xs[0]
+    for k in range(1, len(xs)):
+        if xs[k] > m:
+            i, m = k, xs[k]
+    return i
+
+
+def _sum(xs) -> float:
+    """np.sum of xs to the bit: numpy adds fewer than 8 numbers in order from 0 and more in
+    8 interleaved partial sums (its pairwise summation, one block of up to 128)."""
+    n = len(xs)
+    if n < 8:
+        r = 0.0
+        for x in xs:
+            r += x
+        return r
+    r0, r1, r2, r3, r4, r5, r6, r7 = xs[:8]
+    i, m = 8, n - n % 8
+    while i < m:
+        r0 += xs[i]
+        r1 += xs[i + 1]
+        r2 += xs[i + 2]
+        r3 += xs[i + 3]
+        r4 += xs[i + 4]
+        r5 += xs[i + 5]
+        r6 += xs[i + 6]
+        r7 += xs[i + 7]
+        i += 8
+    r = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for x in xs[m:]:
+        r += x
+    return r
 
 
 def _split(durs, jerks, i: int, k: int):
@@ -303,49 +356,47 @@ def _split(durs, jerks, i: int, k: int):
     takes the rounding, so that the durations add up as before)."""
     t = durs[i]
     parts = [t / k] * (k - 1) + [t - (k - 1) * (t / k)]
-    return (np.concatenate([durs[:i], parts, durs[i + 1:]]),
-            np.concatenate([jerks[:i], [jerks[i]] * k, jerks[i + 1:]]))
+    return durs[:i] + parts + durs[i + 1:], jerks[:i] + [jerks[i]] * k + jerks[i + 1:]
 
 
 def _split_roomiest(durs, jerks, J):
     """The phase with the most room below the jerk limit (the longest of those) split in
     three."""
-    room = np.abs(jerks) < J * (1.0 - 1e-6)
-    i = int(np.argmax(np.where(room, durs, -1.0))) if room.any() else int(np.argmax(durs))
+    lim = J * (1.0 - 1e-6)
+    room = [abs(j) < lim for j in jerks]
+    i = _argmax([t if r else -1.0 for t, r in zip(durs, room)]) if any(room) else _argmax(durs)
     return _split(durs, jerks, i, 3)
 
 
-def _at_least_three(durs, jerks):
-    """The same phases with the longest halved until there are at least three (three jerks
-    are what the end state's three components need)."""
-    while len(durs) < 3:
-        durs, jerks = _split(durs, jerks, int(np.argmax(durs)), 2)
-    return durs, jerks
-
-
 def _integrate(durs, jerks, pa, va, aa):
-    """Pieces (P, 4) integrated exactly from the start state, and the end state."""
-    cfs = np.empty((len(durs), 4))
+    """Pieces (P rows of 4 coefficients) integrated exactly from the start state, and the
+    end state."""
+    cfs = []
     p, v, a = pa, va, aa
-    for k, (t, j) in enumerate(zip(durs, jerks)):
-        cfs[k] = (p, v, a / 2.0, j / 6.0)
+    for t, j in zip(durs, jerks):
+        cfs.append((p, v, a / 2.0, j / 6.0))
         p, v, a = p + t * (v + t * (a / 2.0 + t * j / 6.0)), v + t * (a + t * j / 2.0), a + t * j
     return cfs, (p, v, a)
+
+
+_EPS8 = 8.0 * float(np.finfo(float).eps)
 
 
 def _miss_size(miss, cfs, durs, jerks) -> float:
     """The end's miss in units of the rounding of the sums (beyond it when above 1): a few
     eps of the terms the pieces add up (|v| t, |a| t^2 / 2, |j| t^3 / 6 for the position, and
     so on) and of the largest state; the largest of the three components' ratios."""
-    eps = 8.0 * np.finfo(float).eps
-    p, v, a = np.abs(cfs[:, 0]), np.abs(cfs[:, 1]), np.abs(2.0 * cfs[:, 2])
-    j, t = np.abs(jerks), durs
-    scale_a = a.max() + float(np.sum(j * t))
-    scale_v = v.max() + float(np.sum(a * t + j * t * t / 2.0))
-    scale_p = p.max() + float(np.sum(v * t + a * t * t / 2.0 + j * t ** 3 / 6.0))
+    p = [abs(c[0]) for c in cfs]
+    v = [abs(c[1]) for c in cfs]
+    a = [abs(2.0 * c[2]) for c in cfs]
+    j = [abs(x) for x in jerks]
+    t = durs
+    scale_a = max(a) + _sum([ji * ti for ji, ti in zip(j, t)])
+    scale_v = max(v) + _sum([ai * ti + ji * ti * ti / 2.0 for ai, ji, ti in zip(a, j, t)])
+    scale_p = max(p) + _sum([vi * ti + ai * ti * ti / 2.0 + ji * ti ** 3 / 6.0 for vi, ai, ji, ti in zip(v, a, j, t)])
 
     def ratio(m, scale):
-        return abs(m) / (eps * scale) if scale > 0 else (0.0 if m == 0 else np.inf)
+        return abs(m) / (_EPS8 * scale) if scale > 0 else (0.0 if m == 0 else np.inf)
 
     return max(ratio(miss[0], scale_p), ratio(miss[1], scale_v), ratio(miss[2], scale_a))
 
