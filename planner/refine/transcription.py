@@ -313,12 +313,10 @@ def _initial(lay: _Layout, traj: Trajectory | None, via, T_guess, ends: Ends):
     if traj is not None:
         # the controls made exact (via-points, rest) and the states integrated from them:
         # the start satisfies the transcription's equalities
-        for j in range(N):
-            e = ends.joint(j)
-            U[:, j] = _exact_controls(U[:, j], h[:, j], via[:, j], c2, e)
-            c = _pieces(U[:, j], h[:, j], via[:, j], c2, e)
-            P[:-1, j], Vv[:-1, j], Aa[:-1, j] = c[:, 0], c[:, 1], 2 * c[:, 2]
-            P[-1, j], Vv[-1, j], Aa[-1, j] = via[-1, j], e[2], e[3]
+        U = _exact_controls_joints(U, h, via, c2, ends)
+        c = _pieces(U, h, via, c2, (ends.v0, ends.a0, ends.v1, ends.a1))
+        P[:-1], Vv[:-1], Aa[:-1] = c[..., 0], c[..., 1], 2 * c[..., 2]
+        P[-1], Vv[-1], Aa[-1] = via[-1], ends.v1, ends.a1
     elif c2:
         Aa[0], Aa[-1] = ends.a0, ends.a1  # straight lines: no acceleration but the boundary states
     return lay.pack(T0, P, Vv, Aa, U)
@@ -328,7 +326,8 @@ def _exact_controls(u0, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
     """The controls nearest u0 (least norm) meeting joint j's via-points exactly, with the
     step durations h fixed: position at every stretch end, the end state (v1, a1) at the end
     (C1: the velocity), from the start state (v0, a0) of ``ends`` = (v0, a0, v1, a1).
-    Linear in the controls: E u = b."""
+    Linear in the controls: E u = b. E depends on h only: u0 (K, m) and via_j (n, m) are m
+    joints at once, sharing h (constrained mode), with ``ends`` four (m,) arrays."""
     K = len(u0)
     M = K // (len(via_j) - 1)
     # From rest, control i (held over step i, of duration h_i, ending tau before node m)
@@ -347,35 +346,59 @@ def _exact_controls(u0, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
         rest = [hh * np.ones_like(tau)]
     S = len(m) - 1
     E = np.vstack([P[:S]] + [r[-1:] for r in rest]) * np.vstack([before[:S]] + [before[-1:]] * len(rest))
-    v0, a0, v1, a1 = ends
-    a0 = a0 if c2 else 0.0
+    v0, a0, v1, a1 = (np.asarray(e, float) for e in ends)
+    a0 = a0 if c2 else np.zeros_like(a0)
     tm = t[m[:S]]  # the via instants 1..n-1: what the start state alone carries the joint to
-    free = np.concatenate([via_j[0] + v0 * tm + a0 * tm ** 2 / 2, [v0 + a0 * t[-1]], [a0] if c2 else []])
-    b = np.concatenate([via_j[1:], [v1], [a1] if c2 else []]) - free
+    if np.ndim(u0) == 1:
+        tm_, one = tm, np.ones(1)
+    else:
+        tm_, one = tm[:, None], np.ones((1, 1))
+    free = np.concatenate([via_j[0] + v0 * tm_ + a0 * tm_ ** 2 / 2, one * (v0 + a0 * t[-1])]
+                          + ([one * a0] if c2 else []))
+    b = np.concatenate([via_j[1:], one * v1] + ([one * a1] if c2 else [])) - free
+    EEt = E @ E.T
     r = b - E @ u0
     for _ in range(2):  # one more pass removes what rounding left of the first
-        u0 = u0 + E.T @ np.linalg.lstsq(E @ E.T, r, rcond=None)[0]
+        u0 = u0 + E.T @ np.linalg.lstsq(EEt, r, rcond=None)[0]
         r = b - E @ u0
     return u0
+
+
+def _exact_controls_joints(U, h, via, c2, ends: Ends, moving=None):
+    """:func:`_exact_controls` of every joint j (the columns of U, h (K, N), via (n, N)), the
+    joints with the same step durations in one projection (constrained mode: all); the
+    joints with ``moving[j]`` false hold still exactly (zero controls)."""
+    K, N = U.shape
+    out = np.zeros((K, N))
+    groups: dict = {}
+    for j in range(N):
+        if moving is None or moving[j]:
+            groups.setdefault(h[:, j].tobytes(), []).append(j)
+    for js in groups.values():
+        out[:, js] = _exact_controls(U[:, js], h[:, js[0]], via[:, js], c2,
+                                     (ends.v0[js], ends.a0[js], ends.v1[js], ends.a1[js]))
+    return out
 
 
 def _pieces(u, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
     """Exact integration of joint j's controls from its start state (``ends`` = (v0, a0,
     v1, a1)): the step pieces as cubic coefficients, the start of every stretch snapped to
-    its via-point (it is there to rounding)."""
+    its via-point (it is there to rounding). With u, h (K, m), via_j (n, m) and ``ends``
+    four (m,) arrays, m joints at once: (K, m, 4)."""
     K = len(u)
     M = K // (len(via_j) - 1)
-    c = np.zeros((K, 4))
-    p, v, a = via_j[0], ends[0], (ends[1] if c2 else 0.0)
+    c = np.zeros((K,) + np.shape(u)[1:] + (4,))
+    p, v = np.asarray(via_j[0], float), np.asarray(ends[0], float)
+    a = np.asarray(ends[1], float) if c2 else np.zeros_like(v)
     for i in range(K):
         if i % M == 0:
             p = via_j[i // M]
         d = h[i]
         if c2:
-            c[i] = (p, v, a / 2, u[i] / 6)
+            c[i, ..., 0], c[i, ..., 1], c[i, ..., 2], c[i, ..., 3] = p, v, a / 2, u[i] / 6
             p, v, a = p + d * (v + d * (a / 2 + d * u[i] / 6)), v + d * (a + d * u[i] / 2), a + d * u[i]
         else:
-            c[i] = (p, v, u[i] / 2, 0.0)
+            c[i, ..., 0], c[i, ..., 1], c[i, ..., 2] = p, v, u[i] / 2
             p, v = p + d * (v + d * u[i] / 2), v + d * u[i]
     return c
 
@@ -383,27 +406,23 @@ def _pieces(u, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
 def _trajectory(D, U, via, M, c2, names, ends: Ends) -> Trajectory:
     """The exact plan of fixed stretch durations D (S, N) and controls U (K, N)."""
     S, N = D.shape
-    breaks, coeffs, kinds, vts = [], [], [], []
-    for j in range(N):
-        h = np.repeat(D[:, j] / M, M)
-        e = ends.joint(j)
-        if np.ptp(via[:, j]) == 0.0 and not any(e):  # a joint that never moves holds still exactly, not to 1e-17
-            u = np.zeros(len(h))
-        else:
-            u = _exact_controls(U[:, j].copy(), h, via[:, j], c2, e)
-        vt = np.concatenate([[0.0], np.cumsum(D[:, j])])
-        b = np.concatenate([vt[k] + np.arange(M) * D[k, j] / M for k in range(S)] + [[vt[-1]]])
-        breaks.append(b)
-        coeffs.append(_pieces(u, np.diff(b), via[:, j], c2, e))
-        kinds.append(["refined"] * len(u))
-        vts.append(vt)
-    T = max(v[-1] for v in vts)
+    # a joint that never moves holds still exactly, not to 1e-17
+    moving = [bool(np.ptp(via[:, j]) != 0.0 or any(ends.joint(j))) for j in range(N)]
+    u = _exact_controls_joints(U, np.repeat(D / M, M, axis=0), via, c2, ends, moving)
+    vts = np.concatenate([np.zeros((1, N)), np.cumsum(D, axis=0)])  # (n, N)
+    b = (vts[:-1, None, :] + np.arange(M)[None, :, None] * D[:, None, :] / M).reshape(S * M, N)
+    b = np.concatenate([b, vts[-1:]])
+    c = _pieces(u, np.diff(b, axis=0), via, c2, (ends.v0, ends.a0, ends.v1, ends.a1))
+    breaks = [np.ascontiguousarray(b[:, j]) for j in range(N)]
+    coeffs = [np.ascontiguousarray(c[:, j]) for j in range(N)]
+    kinds = [["refined"] * (S * M) for _ in range(N)]
+    T = float(vts[-1].max())
     for j in range(N):  # joints done early hold their last via-point (unconstrained mode)
         if breaks[j][-1] < T:
             breaks[j] = np.append(breaks[j], T)
             coeffs[j] = np.vstack([coeffs[j], [via[-1, j], 0.0, 0.0, 0.0]])
             kinds[j].append("dwell")
-    return Trajectory(breaks, coeffs, kinds, np.array(vts), list(names))
+    return Trajectory(breaks, coeffs, kinds, vts.T.copy(), list(names))
 
 
 def _dilation(traj: Trajectory, V, A, J, steps: int | None = None):
@@ -413,19 +432,30 @@ def _dilation(traj: Trajectory, V, A, J, steps: int | None = None):
     after them is at rest)."""
     S = traj.via_times.shape[1] - 1
     c = np.ones(S)
-    for j in range(traj.n_joints):
-        cj, dur = np.asarray(traj.coeffs[j]), np.diff(traj.breaks[j])
-        k = np.minimum(np.arange(len(dur)) // (steps or len(dur)), S - 1)
-        for d, L, p in ((1, V[j], 1), (2, A[j], 2), (3, J[j], 3)):
+    for js, cj, dur in _joint_groups(traj):
+        k = np.broadcast_to(np.minimum(np.arange(dur.shape[1]) // (steps or dur.shape[1]), S - 1), dur.shape)
+        for d, L, p in ((1, V, 1), (2, A, 2), (3, J, 3)):
             lo, hi = poly.range_of(cj, 0.0, dur, d)
-            r = np.maximum(np.abs(lo), np.abs(hi)) / L
-            if steps is None:
-                r = np.array([r.max()])
-                k = np.zeros(1, int)
+            r = np.maximum(np.abs(lo), np.abs(hi)) / np.asarray(L, float)[js][:, None]
             over = r > 1.0
-            np.maximum.at(c, k[over], r[over] ** (1.0 / p))
+            if steps is None:
+                if over.any():
+                    c[0] = max(c[0], r.max() ** (1.0 / p))
+            else:
+                np.maximum.at(c, k[over], r[over] ** (1.0 / p))
     c = np.where(c > 1.0, c * (1 + 4e-15), 1.0)
     return c if steps is not None else float(c[0])
+
+
+def _joint_groups(traj: Trajectory):
+    """The joints of ``traj`` grouped by their number of pieces (constrained mode: one group),
+    each as (joints, coefficients (m, P, 4), durations (m, P)): one vectorised pass a group."""
+    groups: dict = {}
+    for j, b in enumerate(traj.breaks):
+        groups.setdefault(len(b), []).append(j)
+    for js in groups.values():
+        yield (js, np.stack([np.asarray(traj.coeffs[j], float) for j in js]),
+               np.stack([np.diff(np.asarray(traj.breaks[j], float)) for j in js]))
 
 
 def dilate(traj: Trajectory, c: float) -> Trajectory:
@@ -828,9 +858,10 @@ def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadlin
 
 
 def _leaves_bounds(traj: Trajectory, lim) -> bool:
-    for j in range(traj.n_joints):
-        lo, hi = poly.range_of(np.asarray(traj.coeffs[j]), 0.0, np.diff(traj.breaks[j]), 0)
-        if lo.min() < lim.lower[j] or hi.max() > lim.upper[j]:
+    for js, cj, dur in _joint_groups(traj):
+        lo, hi = poly.range_of(cj, 0.0, dur, 0)
+        if np.any(lo.min(axis=1) < np.asarray(lim.lower, float)[js]) or \
+                np.any(hi.max(axis=1) > np.asarray(lim.upper, float)[js]):
             return True
     return False
 
