@@ -142,14 +142,22 @@ def _gtsv_factor(dl, d, du):
     the pivots taken, the multipliers and the final U. Applied to right-hand sides by
     :func:`_gtsv_apply`, it does dgtsv's operations on them in dgtsv's order, so the
     solution is the same bit for bit (the matrix depends on the knot times only)."""
+    out = _gtsv_factor_kernel(*(np.array(x, float) for x in (dl, d, du)))
+    if not out[0]:
+        raise np.linalg.LinAlgError("singular spline matrix")
+    return out[1:]
+
+
+@njit(cache=True)
+def _gtsv_factor_kernel(dl, d, du):
+    """:func:`_gtsv_factor` on copies of the diagonals; (False, ...) for a singular matrix."""
     n = len(d)
-    swap = np.zeros(n, bool)
+    swap = np.zeros(n, np.bool_)
     fact = np.zeros(n)
-    d, du, dl = (np.array(x, float) for x in (d, du, dl))
     for i in range(n - 1):
         if abs(d[i]) >= abs(dl[i]):
             if d[i] == 0.0:
-                raise np.linalg.LinAlgError("singular spline matrix")
+                return False, swap, fact, d, du, dl
             fact[i] = dl[i] / d[i]
             d[i + 1] = d[i + 1] - fact[i] * du[i]
             if i < n - 2:
@@ -164,9 +172,7 @@ def _gtsv_factor(dl, d, du):
                 dl[i] = du[i + 1]
                 du[i + 1] = -fact[i] * dl[i]
             du[i] = temp
-    if d[n - 1] == 0.0:
-        raise np.linalg.LinAlgError("singular spline matrix")
-    return swap, fact, d, du, dl
+    return d[n - 1] != 0.0, swap, fact, d, du, dl
 
 
 @njit(cache=True)
@@ -232,3 +238,42 @@ def _coeffs_kernel(th, M, h, coeffs):
             coeffs[i, j, 1] = (th[i + 1, j] - th[i, j]) / hh - hh * (2.0 * M[i, j] + M[i + 1, j]) / 6.0
             coeffs[i, j, 2] = M[i, j] / 2.0
             coeffs[i, j, 3] = (M[i + 1, j] - M[i, j]) / (6.0 * hh)
+
+
+def interpolating_states(t: np.ndarray, y: np.ndarray, v0: np.ndarray, v1: np.ndarray):
+    """The velocities and accelerations at the knots ``t`` (m,) of the cubic spline through
+    ``y`` (m, K) with the end velocities ``v0``, ``v1`` (K,): the interior knots' as
+    ``scipy.interpolate.CubicSpline(t, y, bc_type=((1, v0), (1, v1)))(t, 1)`` and ``(t, 2)``
+    give them, bit for bit (the same tridiagonal system for the knot slopes, solved with
+    dgtsv's operations as ``scipy.linalg.solve_banded`` does; the acceleration at knot i is
+    twice the quadratic coefficient of interval i, which is what its polynomial gives at
+    its left end). At the end knots: the end velocities, and the end intervals' own
+    accelerations, to the rounding (the pair selection takes both ends at their boundary
+    states). Without the spline object and its checks this costs a fraction of it, and
+    scipy.interpolate stays out of the planner's import time."""
+    t = np.asarray(t, float)
+    y = np.asarray(y, float)
+    m = len(t)
+    dx = np.diff(t)
+    dxr = dx[:, None]
+    slope = np.diff(y, axis=0) / dxr
+    if m == 2:
+        s = np.array([v0, v1], float)
+    else:
+        d = np.ones(m)
+        d[1:-1] = 2 * (dx[:-1] + dx[1:])
+        du = np.zeros(m - 1)
+        du[1:] = dx[:-1]
+        dl = np.zeros(m - 1)
+        dl[:-1] = dx[1:]
+        b = np.empty_like(y)
+        b[1:-1] = 3 * (dxr[1:] * slope[:-1] + dxr[:-1] * slope[1:])
+        b[0], b[-1] = v0, v1
+        _gtsv_apply(b, *_gtsv_factor(dl, d, du))
+        s = b
+    tt = (s[:-1] + s[1:] - 2 * slope) / dxr
+    c1 = (slope - s[:-1]) / dxr - tt
+    a = np.empty_like(y)
+    a[:-1] = 2.0 * c1
+    a[-1] = 6.0 * (tt[-1] / dxr[-1]) * dx[-1] + 2.0 * c1[-1]
+    return s, a

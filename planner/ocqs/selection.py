@@ -21,13 +21,13 @@ from typing import NamedTuple
 
 import numpy as np
 from numba import njit
-from scipy.interpolate import CubicSpline
 
 from ..connections.c1 import min_time_scalar
 from ..connections.c1 import min_time_scalar as c1_min_time
 from ..connections.c1 import next_feasible_scalar as c1_next_feasible
 from ..connections.c2 import duration, min_time, pair_accelerations
 from ..connections.table import NoConnection
+from .layout import interpolating_states
 from .pairs import PairSet
 
 FLYING = (1.0 / 3.0, 2.0 / 3.0)  # fractions of V (chosen on random problems, not the report's case)
@@ -82,8 +82,7 @@ def spline_pairs(via: np.ndarray, via_times: np.ndarray, vlim, alim, jlim, ends=
     groups = [np.arange(N)] if np.all(times == times[:1]) else [np.array([j]) for j in range(N)]
     for cols in groups:
         t = times[cols[0]]
-        sp = CubicSpline(t, via[:, cols], bc_type=((1, v0[cols]), (1, v1[cols])))
-        v[:, cols], a[:, cols] = sp(t, 1), sp(t, 2)
+        v[:, cols], a[:, cols] = interpolating_states(t, via[:, cols], v0[cols], v1[cols])
     inside = 1.0 - 1e-3
     v = np.clip(v, -inside * V, inside * V)
     turn = inside * np.sqrt(2.0 * J * (V - np.abs(v)))  # a * v > 0 brings v to V unless |a| <= this
