@@ -52,6 +52,8 @@ class _Solver:
         self.inp = InputParameter(1)
         self.inp.current_position = [0.0]  # every connection is solved from the origin
         self.traj = Trajectory(1)  # overwritten by every calculation; what is kept is copied out
+        self.V = self.A = self.J = None  # the limits and whether a minimum duration is set in inp
+        self.timed = False
 
     def solve(self, pa, va, aa, pb, vb, ab, V, A, J, T=None, full: bool = True) -> Profile | float:
         """Ruckig's profile (``full``) or only its duration (no lists built: what the
@@ -73,13 +75,16 @@ class _Solver:
         # few: v^2 / A + |a|^3 / J^2 (written out, without max() or calls: they were a third
         # of a solve's cost beside Ruckig's own).
         d = pb - pa if pb >= pa else pa - pb
-        JJ = J * J
         ua = aa if aa >= 0.0 else -aa
         ub = ab if ab >= 0.0 else -ab
-        ea = va * va / A + ua ** 3 / JJ
-        eb = vb * vb / A + ub ** 3 / JJ
-        size = d if d >= ea and d >= eb else (ea if ea >= eb else eb)
-        s = 1.0 / size if 0.0 < size < SMALL else 1.0
+        if d >= SMALL:  # (the size is at least d: no scaling)
+            s = 1.0
+        else:
+            JJ = J * J
+            ea = va * va / A + ua ** 3 / JJ
+            eb = vb * vb / A + ub ** 3 / JJ
+            size = d if d >= ea and d >= eb else (ea if ea >= eb else eb)
+            s = 1.0 / size if 0.0 < size < SMALL else 1.0
         # Ruckig refuses profiles longer than about 7,600 s (its Result -101, which its
         # Python enum does not even name): a long connection is solved in a faster time
         # frame. With time t = sigma t', velocities scale by sigma, accelerations by sigma^2
@@ -128,13 +133,21 @@ class _Solver:
         if s == 1.0 and sigma == 1.0:  # the caller's frame (x * 1.0 is x: the same numbers)
             inp.current_velocity, inp.current_acceleration = [va], [aa]
             inp.target_position, inp.target_velocity, inp.target_acceleration = [pb - pa], [vb], [ab]
-            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V], [A], [J]
+            Vs, As, Js = V, A, J
         else:
             sv, sa, sj = s * sigma, s * sigma ** 2, s * sigma ** 3
             inp.current_velocity, inp.current_acceleration = [va * sv], [aa * sa]
             inp.target_position, inp.target_velocity, inp.target_acceleration = [(pb - pa) * s], [vb * sv], [ab * sa]
-            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [V * sv], [A * sa], [J * sj]
-        inp.minimum_duration = None if T is None else float(T) / sigma
+            Vs, As, Js = V * sv, A * sa, J * sj
+        if Vs != self.V or As != self.A or Js != self.J:  # (consecutive calls are mostly one joint's)
+            inp.max_velocity, inp.max_acceleration, inp.max_jerk = [Vs], [As], [Js]
+            self.V, self.A, self.J = Vs, As, Js
+        if T is not None:
+            inp.minimum_duration = float(T) / sigma
+            self.timed = True
+        elif self.timed:
+            inp.minimum_duration = None
+            self.timed = False
         traj = self.traj
         try:
             r = self.otg.calculate(inp, traj)
