@@ -167,12 +167,15 @@ def _spline_starts(fitter: Fitter, searched: PairSet, problem: Problem, order, s
                              (fitter.moving, fitter.stops), slowdowns)
 
 
-def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
+def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str,
+                     compensated: list) -> PairSet:
     """C1: the pairs chosen again (planner.ocqs.selection, with the acceleration-limited
     connections) from the fastest spline states along the searched pairs' timing, among the
     other spline states, those velocities scaled, the stop pairs and the searched pairs; kept
     only when that makes a faster plan than the searched pairs, both compensated as the plan
-    will be (docs/ALGORITHM.md, "Spline states")."""
+    will be (docs/ALGORITHM.md, "Spline states"). The pairs returned have the boundary
+    states in place, and their compensation in ``search_mode`` is appended to
+    ``compensated`` as (mode, pairs, result), so that it is not computed again."""
     if not (problem.search.enabled and problem.search.spline_states):  # the report's construction
         return searched
     V, A, J = fitter.vlim, fitter.alim, fitter.jlim
@@ -184,18 +187,22 @@ def _choose_pairs_c1(fitter: Fitter, searched: PairSet, problem: Problem, search
                           np.zeros_like(best.v_start)) for f in C1_VELOCITY_SCALES]
     chosen = select_pairs(best, [searched], V, A, J, search_mode,
                           extra=states[1:1 + SPLINE_EXTRAS_C1] + [fitter.stops] + scaled, connections=C1_CONNECTIONS)
-    fastest, fastest_time = searched, np.inf
+    fastest, fastest_time, done = searched, np.inf, None
     for pairs in (searched, chosen):
+        pairs = pairs.select(fitter.moving, fitter.stops)
         try:
-            total = compensate(c1, fitter, pairs.select(fitter.moving, fitter.stops), search_mode)[1].total_time
+            result = compensate(c1, fitter, pairs, search_mode)
         except InfeasibleProblem:
             continue
-        if total < fastest_time:
-            fastest, fastest_time = pairs, total
+        if result[1].total_time < fastest_time:
+            fastest, fastest_time, done = pairs, result[1].total_time, result
+    if done is not None:
+        compensated.append((search_mode, fastest, done))
     return fastest
 
 
-def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str) -> PairSet:
+def _choose_pairs_c2(fitter: Fitter, searched: PairSet, problem: Problem, search_mode: str,
+                     compensated: list) -> PairSet:
     """C2: the pairs chosen again with jerk-limited connections in mind (planner.ocqs.selection)
     among the searched ones, the first fit's, the stop pairs, flying pairs and the states of
     splines along the C1 timing of the searched pairs, starting from the fastest of the
@@ -233,7 +240,7 @@ class Continuity:
     """Everything the pipeline does differently in C1 and C2, chosen once per plan."""
 
     connections: Order  # planner.connections.c1 or .c2
-    choose_pairs: object  # (fitter, searched pairs, problem, search mode) -> pairs, or None
+    choose_pairs: object  # (fitter, searched pairs, problem, search mode, compensated) -> pairs, or None
     stopping_is_a_candidate: bool  # C1: stop-and-go against the searched plan (C2's choice starts from it)
     bound: object  # problem -> per-joint lower bounds (planner.checks.bounds)
 
@@ -485,11 +492,16 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
     for search_mode in modes:
         try:
             pairs, stats = run_search(fitter, s.enabled, s.theta_div, s.tol, search_mode)
+            compensated = []  # (mode, pairs, compensation) the choice of pairs computed already
             if cont.choose_pairs is not None:
-                pairs = cont.choose_pairs(fitter, pairs, problem, search_mode)
-            if fitter.moving.any():  # the boundary states stay the first and last pairs
-                pairs = pairs.select(fitter.moving, fitter.stops)
-            pairs, timing, conns = compensate(cont.connections, fitter, pairs, problem.mode)
+                pairs = cont.choose_pairs(fitter, pairs, problem, search_mode, compensated)
+            done = [r for mode, p, r in compensated if p is pairs and mode == problem.mode]
+            if done:
+                pairs, timing, conns = done[0]
+            else:
+                if fitter.moving.any():  # the boundary states stay the first and last pairs
+                    pairs = pairs.select(fitter.moving, fitter.stops)
+                pairs, timing, conns = compensate(cont.connections, fitter, pairs, problem.mode)
         except InfeasibleProblem as exc:
             # A kinematic problem is never refused: stopping at every via-point solves it
             # (below). With the dynamics an infeasible torque is the answer.
