@@ -34,7 +34,7 @@ parser.add_argument("--json", action="store_true", help="also print the results 
 parser.add_argument("--budget", type=float, default=600.0, help="seconds per random case (default 600)")
 args = parser.parse_args()
 
-REPEATS = 3 if args.quick else 20
+REPEATS = 15 if args.quick else 40
 SIZES = {10: 3, 100: 1} if args.quick else {10: 5, 100: 3, 1000: 1}  # n -> repeats
 DENSE = 200_001  # samples for the sampled limit check
 
@@ -58,6 +58,21 @@ def time_ocqs(via, repeats, **kw):
     return p, statistics.median(times)
 
 
+def interleaved(runners: dict, rounds: int) -> dict:
+    """Every runner (name -> (prepare, run)) once per round, in turn, so that each sees the
+    same load of this shared machine: name -> (last result, times in s). ``prepare()`` is
+    not timed (a fresh Problem), ``run(prepared)`` is."""
+    times = {name: [] for name in runners}
+    last = {}
+    for _ in range(rounds):
+        for name, (prepare, run) in runners.items():
+            x = prepare()
+            t0 = time.perf_counter()
+            last[name] = run(x)
+            times[name].append(time.perf_counter() - t0)
+    return {name: (last[name], times[name]) for name in runners}
+
+
 def sampled_ratios(evaluate, T):
     """max |v|/v_lim, |a|/a_lim, |j|/j_lim over DENSE uniform samples of [0, T]."""
     t = np.linspace(0.0, T, DENSE)
@@ -74,61 +89,64 @@ def ocqs_row(name, p, t_med):
 
 results = {"repeats": REPEATS, "dense_samples": DENSE}
 
-# 1. PUMA 600, OCQS ----------------------------------------------------------------------
-rows = []
-for name, kw in [("OCQS constrained, search", dict(mode="constrained", search=True)),
-                 ("OCQS constrained, no search", dict(mode="constrained", search=False)),
-                 ("OCQS unconstrained, search", dict(mode="unconstrained", search=True))]:
-    p, t_med = time_ocqs(VIA, REPEATS, **kw)
-    rows.append(ocqs_row(name, p, t_med))
-
 
 # 2. PUMA 600, TOPP-RA 0.6 ---------------------------------------------------------------
 # As in toppra's own examples: ta.SplineInterpolator (scipy CubicSpline, default
 # bc_type "not-a-knot") over a uniform path parameter, here s_i = i. The "clamped" variant
-# (zero path derivative at both ends) is shown too: the duration depends on it.
+# (zero path derivative at both ends) is shown too: the duration depends on it. Its fastest
+# solver, seidel (toppra's default when it is built), named.
 def run_toppra(bc_type):
     path = ta.SplineInterpolator(np.arange(len(VIA), dtype=float), VIA, bc_type=bc_type)
     constraints = [constraint.JointVelocityConstraint(V), constraint.JointAccelerationConstraint(A)]
     grid = np.linspace(0.0, path.duration, 1000)
-    return algo.TOPPRA(constraints, path, gridpoints=grid).compute_trajectory(0, 0)
+    return algo.TOPPRA(constraints, path, gridpoints=grid, solver_wrapper="seidel").compute_trajectory(0, 0)
 
 
+# 1. and 2., interleaved: every OCQS row and both TOPP-RA rows in turn, REPEATS rounds
+OCQS_ROWS = [("OCQS constrained, search", dict(mode="constrained", search=True)),
+             ("OCQS constrained, no search", dict(mode="constrained", search=False)),
+             ("OCQS unconstrained, search", dict(mode="unconstrained", search=True))]
+runners = {name: ((lambda kw=kw: make_problem(VIA, **kw)), plan) for name, kw in OCQS_ROWS}
+runners.update({f"TOPP-RA, spline {bc}": ((lambda bc=bc: bc), run_toppra) for bc in ("not-a-knot", "clamped")})
+for _, kw in OCQS_ROWS:  # warm: the compiled kernels loaded, the caches filled
+    plan(make_problem(VIA, **kw))
+run_toppra("not-a-knot")
+timed = interleaved(runners, REPEATS)
+rows = []
+for name, _ in OCQS_ROWS:
+    p, ts = timed[name]
+    rows.append(ocqs_row(name, p, statistics.median(ts)) | {"min_ms": 1e3 * min(ts)})
 for bc_type in ("not-a-knot", "clamped"):
-    times = []
-    for _ in range(REPEATS):
-        t0 = time.perf_counter()
-        traj = run_toppra(bc_type)
-        times.append(time.perf_counter() - t0)
+    traj, ts = timed[f"TOPP-RA, spline {bc_type}"]
     # The output is a SplineInterpolator in time; its scipy CubicSpline gives the jerk too.
     v, a, j = sampled_ratios(lambda t, k: traj.cspl(t, k), traj.duration)
     rows.append(dict(name=f"TOPP-RA, spline {bc_type}", total_time=traj.duration, lower_bound=None,
-                     gap=None, ok=None, violations=[], plan_ms=1e3 * statistics.median(times),
+                     gap=None, ok=None, violations=[], plan_ms=1e3 * statistics.median(ts), min_ms=1e3 * min(ts),
                      max_v_ratio=v, max_a_ratio=a, max_j_ratio=j))
 results["puma"] = rows
 
-print(f"PUMA 600, report case (n = 8, N = 6); median of {REPEATS} runs; "
+print(f"PUMA 600, report case (n = 8, N = 6); {REPEATS} runs of each, in turn: median and minimum; "
       f"limit ratios sampled at {DENSE} instants")
-print(f"{'':30} {'T [s]':>8} {'LB [s]':>7} {'gap':>6} {'ok':>5} {'plan [ms]':>10}"
+print(f"{'':30} {'T [s]':>8} {'LB [s]':>7} {'gap':>6} {'ok':>5} {'plan [ms]':>10} {'min [ms]':>9}"
       f" {'v/vlim':>7} {'a/alim':>7} {'j/jlim':>7}")
 for r in rows:
     lb = f"{r['lower_bound']:7.3f}" if r["lower_bound"] is not None else f"{'-':>7}"
     gap = f"{r['gap']:6.3f}" if r["gap"] is not None else f"{'-':>6}"
     ok = str(r["ok"]) if r["ok"] is not None else "-"
-    print(f"{r['name']:30} {r['total_time']:8.3f} {lb} {gap} {ok:>5} {r['plan_ms']:10.2f}"
+    print(f"{r['name']:30} {r['total_time']:8.3f} {lb} {gap} {ok:>5} {r['plan_ms']:10.2f} {r['min_ms']:9.2f}"
           f" {r['max_v_ratio']:7.3f} {r['max_a_ratio']:7.3f} {r['max_j_ratio']:7.3f}")
     for msg in r["violations"]:
         print(f"    violation: {msg}")
 
 ref = rows[3]  # TOPP-RA as in its examples
 print(f"\nOCQS vs {ref['name']} (issue: TOPP-RA 0.6.10 gave 14.378 s, a up to 1.20x the limit)")
-print(f"{'':30} {'plan time ratio':>16} {'T ratio':>8}  (target: plan time ratio <= 0.5 with search)")
+print(f"{'':30} {'median ratio':>13} {'min ratio':>10} {'T ratio':>8}  (target: plan time ratio <= 0.5 with search)")
 compare = []
 for r in rows[:3]:
-    c = dict(name=r["name"], plan_time_ratio=r["plan_ms"] / ref["plan_ms"],
+    c = dict(name=r["name"], plan_time_ratio=r["plan_ms"] / ref["plan_ms"], min_time_ratio=r["min_ms"] / ref["min_ms"],
              total_time_ratio=r["total_time"] / ref["total_time"])
     compare.append(c)
-    print(f"{r['name']:30} {c['plan_time_ratio']:16.2f} {c['total_time_ratio']:8.3f}")
+    print(f"{r['name']:30} {c['plan_time_ratio']:13.2f} {c['min_time_ratio']:10.2f} {c['total_time_ratio']:8.3f}")
 results["puma_vs_toppra"] = compare
 
 
