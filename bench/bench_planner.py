@@ -6,9 +6,11 @@ Run:  .venv/bin/python bench/bench_planner.py [--quick] [--json]
 2. TOPP-RA 0.6 on the same via-points (velocity + acceleration constraints, 1000 grid points).
 3. Random problems with n = 10, 100, 1000 via-points and the growth exponent between sizes.
 
-Timing: median of time.perf_counter() around the call. For OCQS a fresh Problem is built
-before the timer starts, so only plan() is timed. For TOPP-RA the timer covers path,
-constraints, the TOPPRA object and compute_trajectory(0, 0): from via-points to trajectory.
+Timing: time.perf_counter() around the call, median and minimum; the OCQS and TOPP-RA rows
+of the report's case run in turn, round by round, so that both see the same load. For OCQS
+a fresh Problem is built before the timer starts, so only plan() is timed. For TOPP-RA (its
+seidel solver) the timer covers path, constraints, the TOPPRA object and
+compute_trajectory(0, 0): from via-points to trajectory.
 The issue's targets (printed, not asserted): PUMA with search at most half TOPP-RA's
 planning time; n = 1000 under 1 s; growth close to linear.
 """
