@@ -29,6 +29,27 @@ def jerk(c):
     return 6.0 * c[..., 3]
 
 
+@njit(cache=True)
+def evaluate_pieces(b, c, t, order, out):
+    """One joint's pieces (breaks b, coefficients c) at the times t into ``out``: the piece
+    of np.searchsorted(b, t, "right") - 1 (clipped to the pieces) and planner.poly's
+    formulas above in local time, with their operations (the same values bit for bit)."""
+    idx = np.searchsorted(b, t, side="right") - 1
+    last = c.shape[0] - 1
+    for i in range(t.shape[0]):
+        p = idx[i]
+        p = 0 if p < 0 else (last if p > last else p)
+        s = t[i] - b[p]
+        if order == 0:
+            out[i] = c[p, 0] + s * (c[p, 1] + s * (c[p, 2] + s * c[p, 3]))
+        elif order == 1:
+            out[i] = c[p, 1] + s * (2.0 * c[p, 2] + 3.0 * s * c[p, 3])
+        elif order == 2:
+            out[i] = 2.0 * c[p, 2] + 6.0 * s * c[p, 3]
+        else:
+            out[i] = 6.0 * c[p, 3]
+
+
 def derivative(c, s, d: int):
     """The d-th derivative (0: position ... 3: jerk) of the pieces c at local times s."""
     if d == 0:

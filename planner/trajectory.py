@@ -32,12 +32,12 @@ class Trajectory:
     def evaluate(self, t, order: int = 0) -> np.ndarray:
         """Position (order 0), velocity (1), acceleration (2) or jerk (3) at the times t,
         shape (len(t), N). Times outside [0, T] are clamped."""
-        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.total_time)
+        t = np.clip(np.atleast_1d(np.asarray(t, float)), 0.0, self.total_time).ravel()
+        if order not in (0, 1, 2, 3):
+            raise ValueError(f"order {order}: 0 (position) to 3 (jerk)")
         out = np.empty((t.size, self.n_joints))
-        f = (poly.value, poly.velocity, poly.acceleration, lambda c, s: poly.jerk(c))[order]
         for j, (b, c) in enumerate(zip(self.breaks, self.coeffs)):
-            idx = np.clip(np.searchsorted(b, t, side="right") - 1, 0, len(c) - 1)
-            out[:, j] = f(c[idx], t - b[idx])
+            poly.evaluate_pieces(np.asarray(b, float), np.ascontiguousarray(c, float), t, order, out[:, j])
         return out
 
     def sample_times(self, rate: float) -> np.ndarray:
