@@ -463,6 +463,7 @@ class _Built:
     intervals: np.ndarray
     assumed: float
     notes: list[str]
+    verified: bool = False  # ``traj`` passed the verifier already (in the dynamic scaling's choice)
 
 
 def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: list[str],
@@ -546,15 +547,22 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
             p, tm, cs = compensate(cont.connections, f, p, problem.mode)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
+        passed = []  # the plans the verifier passed
+
         def valid(traj):
-            return _valid(traj, index, problem)
+            ok = _valid(traj, index, problem)
+            if ok:
+                passed.append(traj)
+            return ok
 
         (pairs, timing, conns, traj), dyn_report = torque_scaling(
             dyn, lim.torque, problem.torque_rate, pairs, rebuild, problem.joint_names,
             (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method, valid, others=not lowered)
+        verified = any(t is traj for t in passed)
     else:
         traj = _assemble(pairs, timing, conns, problem.joint_names)
-    return _Built(pairs, stats, timing, conns, traj, dyn_report, intervals, assumed, notes)
+        verified = False
+    return _Built(pairs, stats, timing, conns, traj, dyn_report, intervals, assumed, notes, verified)
 
 
 # Method "joint": the construction again under lowered acceleration (and jerk) limits of the
@@ -597,7 +605,7 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
         except InfeasibleProblem:  # a gravity the lowered plan's path cannot hold: the others remain
             continue
         times[name] = cand.traj.total_time
-        if cand.traj.total_time < best.traj.total_time and _valid(cand.traj, index, problem):
+        if cand.traj.total_time < best.traj.total_time and (cand.verified or _valid(cand.traj, index, problem)):
             cand.dynamics.lowered_acceleration = f.tolist()
             best = cand
     best.dynamics.candidates = times
