@@ -206,7 +206,7 @@ def _bounds_below(states, k, j, prev, nxt, V, A, factor, constrained, o_prev, o_
 
 def _others_max(row: list[float], j: int) -> float:
     """The largest entry of ``row`` but its j-th (0 for a single joint)."""
-    return max((x for i, x in enumerate(row) if i != j), default=0.0)
+    return max(row[:j] + row[j + 1:], default=0.0)
 
 
 def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mode: str,
@@ -284,24 +284,34 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                     continue
                 tick += 1
                 judged[k][j] = tick
-                sides = [kk for kk in (k - 1, k) if 0 <= kk < n - 1]  # the stretches pair k belongs to
-                others = {kk: _others_max(st[kk], j) for kk in sides}
-
-                def ends(c: _Pair, kk: int):
-                    return (cur[kk][j], c) if kk < k else (c, cur[kk + 1][j])
+                # the stretches pair k belongs to: k - 1 (from the kept pair before) and k (to the
+                # kept pair after), and the other joints' durations of them
+                prev = cur[k - 1][j] if k > 0 else None
+                nxt = cur[k + 1][j] if k < n - 1 else None
+                o_prev = _others_max(st[k - 1], j) if prev is not None else 0.0
+                o_next = _others_max(st[k], j) if nxt is not None else 0.0
 
                 def cost(c: _Pair, exact: bool = True) -> float:
-                    if mode == "unconstrained":
-                        return sum(stretch(kk, j, *ends(c, kk)) for kk in sides)
-                    return sum(synced(j, *ends(c, kk), others[kk], exact) for kk in sides)
+                    total = 0.0
+                    if not constrained:
+                        if prev is not None:
+                            total += stretch(k - 1, j, prev, c)
+                        if nxt is not None:
+                            total += stretch(k, j, c, nxt)
+                        return total
+                    if prev is not None:
+                        total += synced(j, prev, c, o_prev, exact)
+                    if nxt is not None:
+                        total += synced(j, c, nxt, o_next, exact)
+                    return total
 
-                if mode != "unconstrained" and not sides:
+                if constrained and prev is None and nxt is None:
                     continue
                 base = cost(cur[k][j])
                 # (a start whose stretch has no connection of the duration asked costs inf: any
                 # finite candidate then improves it)
                 floor = base - 1e-9 * (1 + base) if np.isfinite(base) else np.inf
-                if mode != "unconstrained" and sum(others.values()) >= floor:
+                if constrained and o_prev + o_next >= floor:
                     continue  # the other joints set both stretches: no pair of this joint can shorten them
                 # Branch and bound, the same choice as judging every candidate exactly (the
                 # least cost, then the first candidate set): candidates are taken in the order
@@ -311,7 +321,7 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 mine = cur[k][j].src
                 below = _bounds_below(states, k, j, cur[k - 1][j].src if k > 0 else 0,
                                       cur[k + 1][j].src if k < n - 1 else 0, vlim[j], alim[j], connections.below,
-                                      constrained, others.get(k - 1, 0.0), others.get(k, 0.0)).tolist()
+                                      constrained, o_prev, o_next).tolist()
                 heap = [(lo, first_tier, i) for i, lo in enumerate(below) if i != mine and lo < floor]
                 heapq.heapify(heap)
                 best = None
@@ -331,8 +341,10 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                 if best is not None:
                     c = best[1]
                     cur[k][j] = c
-                    for kk in sides:
-                        st[kk][j] = stretch(kk, j, *ends(c, kk))
+                    if prev is not None:
+                        st[k - 1][j] = stretch(k - 1, j, prev, c)
+                    if nxt is not None:
+                        st[k][j] = stretch(k, j, c, nxt)
                     tick += 1
                     changed[k + 1] = tick
                     gained = True
