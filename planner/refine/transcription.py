@@ -385,21 +385,26 @@ def _pieces(u, h, via_j, c2, ends=(0.0, 0.0, 0.0, 0.0)):
     v1, a1)): the step pieces as cubic coefficients, the start of every stretch snapped to
     its via-point (it is there to rounding). With u, h (K, m), via_j (n, m) and ``ends``
     four (m,) arrays, m joints at once: (K, m, 4)."""
-    K = len(u)
-    M = K // (len(via_j) - 1)
-    c = np.zeros((K,) + np.shape(u)[1:] + (4,))
-    p, v = np.asarray(via_j[0], float), np.asarray(ends[0], float)
-    a = np.asarray(ends[1], float) if c2 else np.zeros_like(v)
-    for i in range(K):
-        if i % M == 0:
-            p = via_j[i // M]
-        d = h[i]
-        if c2:
-            c[i, ..., 0], c[i, ..., 1], c[i, ..., 2], c[i, ..., 3] = p, v, a / 2, u[i] / 6
-            p, v, a = p + d * (v + d * (a / 2 + d * u[i] / 6)), v + d * (a + d * u[i] / 2), a + d * u[i]
-        else:
-            c[i, ..., 0], c[i, ..., 1], c[i, ..., 2] = p, v, u[i] / 2
-            p, v = p + d * (v + d * u[i] / 2), v + d * u[i]
+    u, h, via_j = np.asarray(u, float), np.asarray(h, float), np.asarray(via_j, float)
+    K, S = len(u), len(via_j) - 1
+    M = K // S
+    c = np.zeros(u.shape + (4,))
+    v0 = np.asarray(ends[0], float) * np.ones(u.shape[1:])
+    # the states at the steps' starts, summed step by step as a loop would (np.cumsum adds in
+    # order): the velocity (and acceleration) run on across the stretches, the position
+    # restarts on every stretch's via-point
+    if c2:
+        a = np.cumsum(np.concatenate([(np.asarray(ends[1], float) * np.ones(u.shape[1:]))[None], h * u]), axis=0)[:-1]
+        v = np.cumsum(np.concatenate([v0[None], h * (a + h * u / 2)]), axis=0)[:-1]
+        dp = h * (v + h * (a / 2 + h * u / 6))
+        c[..., 2], c[..., 3] = a / 2, u / 6
+    else:
+        v = np.cumsum(np.concatenate([v0[None], h * u]), axis=0)[:-1]
+        dp = h * (v + h * u / 2)
+        c[..., 2] = u / 2
+    dp = dp.reshape((S, M) + u.shape[1:])
+    p = np.cumsum(np.concatenate([via_j[:-1, None], dp[:, :-1]], axis=1), axis=1)
+    c[..., 0], c[..., 1] = p.reshape(u.shape), v
     return c
 
 
@@ -475,6 +480,8 @@ class Solution:
     dilation: float
     durations: np.ndarray  # (S, N) before the dilation
     x: np.ndarray  # the solver's decision vector (a warm start for a re-solve)
+    excess: float | None = None  # the largest per-stretch dilation its exact pieces need (moving ends), if computed
+    leaves: bool | None = None  # whether its exact pieces leave a position bound, if checked
 
 
 def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", start: Trajectory | None = None,
@@ -553,7 +560,8 @@ def solve(via, V, A, J, lower, upper, *, continuity="C1", mode="constrained", st
                         _unit=1.0)
             sol.iterations += iters
             return sol
-        return Solution(traj, status, iters, 1.0, D, x)  # still over after the rounds: the verifier refuses it
+        # (still over after the rounds: the verifier refuses it)
+        return Solution(traj, status, iters, 1.0, D, x, excess=float(ck.max()))
     c = _dilation(traj, V, A, J)
     return Solution(dilate(traj, c), status, iters, c, D, x)
 
@@ -612,7 +620,9 @@ def _solve_in_unit(unit, via, V, A, J, lower, upper, *, continuity, mode, start,
                 stretch_scale=stretch_scale, x0=None if x0 is None else _x_in_unit(x0, unit, S, N, steps, c2, shared),
                 names=names, margin=margin, ends=e, _unit=unit)
     x = _x_in_unit(sol.x, 1.0 / unit, S, N, steps, c2, shared)
-    return Solution(dilate(sol.trajectory, unit), sol.status, sol.iterations, sol.dilation, sol.durations * unit, x)
+    # (a power of two: the exact pieces' ratios to their limits are the same in seconds)
+    return Solution(dilate(sol.trajectory, unit), sol.status, sol.iterations, sol.dilation, sol.durations * unit, x,
+                    excess=sol.excess)
 
 
 EXCESS_ROUNDS = 3  # re-solves with a moving state, lowering the limits of a stretch whose exact pieces leave one
@@ -722,7 +732,8 @@ def _solve_within_bounds(args, kw, lim, start, deadline: float = np.inf) -> Solu
     started after ``deadline``; ``kw`` keeps the margin for what follows)."""
     sol = solve(*args, start=start, **kw)
     for _ in range(2):
-        if not _leaves_bounds(sol.trajectory, lim) or time.perf_counter() >= deadline:
+        sol.leaves = _leaves_bounds(sol.trajectory, lim)
+        if not sol.leaves or time.perf_counter() >= deadline:
             break
         kw["margin"] = 1.5
         sol = solve(*args, x0=sol.x, **kw)
@@ -843,8 +854,9 @@ def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadlin
                                                deadline)
                     win = sol.trajectory
                     rep.iterations += sol.iterations
-                    if (win.total_time < local[-1] and _dilation(win, V, A, J, steps).max() <= 1.0
-                            and not _leaves_bounds(win, lim)):
+                    excess = sol.excess if sol.excess is not None else _dilation(win, V, A, J, steps).max()
+                    if (win.total_time < local[-1] and excess <= 1.0
+                            and not (sol.leaves if sol.leaves is not None else _leaves_bounds(win, lim))):
                         part, local = _as_part(win), np.asarray(win.via_times[0], float)
                         rep.windows_refined += 1
                 except InvalidProblem:
