@@ -632,7 +632,17 @@ TORQUE_ROUNDS = 10
 # With the torque, IPOPT's limited-memory Hessian: the exact one of the RNEA at every point
 # made each iteration 0.2 s (24 iterations, 5.5 s at 2 N m on the report's case); L-BFGS takes
 # more iterations (35-63) at a fraction of the cost (1.6-4.4 s), to the same plans.
-TORQUE_OPTS = {"ipopt.hessian_approximation": "limited-memory"}
+# With L-BFGS the last iterations creep: at 1 N m on the report's case iterations 32-49 of 49 moved the
+# objective by 9e-7 s in all, the primal infeasibility stuck near 4e-7 and the dual one 1e-4..1e-3 (L-BFGS
+# cannot drive it to tol). So a torque solve also stops at three consecutive iterates feasible to 1e-6,
+# with a dual infeasibility under 1e-3 and the objective moving less than 1e-7 of itself an iteration
+# (IPOPT's "acceptable" point; the answer is projected exactly and its torque limits carry TORQUE_TIGHTEN
+# anyway): 1 N m 34 iterations and 13.5063343 s (was 49 and 13.5063334 s), 26 % less CPU for plan();
+# 2 and 4 N m and the payload case stop where they did (27, 25, 24 iterations, the same plans). The same
+# rule on the windows without torque saved 1-4 % of their iterations: not used there.
+TORQUE_OPTS = {"ipopt.hessian_approximation": "limited-memory", "ipopt.acceptable_iter": 3,
+               "ipopt.acceptable_tol": 1e-3, "ipopt.acceptable_constr_viol_tol": 1e-6,
+               "ipopt.acceptable_obj_change_tol": 1e-7}
 PROGRAM_TORQUE_ROUNDS = 3  # re-solves with the program's torque limits lowered where samples between its points exceed
 TORQUE_STEPS = STEPS  # 10 steps: 13.693 s at 1 N m (1.7 % over the best known), 12: 13.587 s and no faster
 # the torque at the middle of every step too: without (2/3 of the points) 4 and 2 N m took 0.6-0.9 s less
