@@ -95,3 +95,42 @@ def test_c2_plans_in_parallel_threads_are_identical():
     ref = plan(Problem(via, puma_limits(), continuity="C2"))
     out = in_threads(lambda: plan(Problem(via, puma_limits(), continuity="C2")).total_time, repeats=2)
     assert out == [ref.total_time] * 6
+
+
+def test_connection_sums_are_numpys_to_the_bit():
+    """The connections' phases are summed in Python (numpy's per-call cost on seven numbers
+    was most of a connection's): the sums must be numpy's own, pairwise from 8 terms on, or
+    the pieces and the end correction's decisions would change."""
+    from planner.connections.c2 import _sum
+
+    rng = np.random.default_rng(17)
+    for n in range(1, 25):
+        for _ in range(200):
+            x = 10.0 ** rng.uniform(-12, 6, n) * rng.choice([1.0, -1.0], n)
+            assert _sum(x.tolist()) == float(np.sum(x))
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(0.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-1.0, 1.0), st.floats(-3.0, 3.0),
+       st.sampled_from([-0.1, -1e-3, -1e-6, -1e-9, 1e-9, 1e-7, 1e-5, 1e-3, 0.1, 0.5]), st.floats(-2.0, 2.0), st.booleans())
+def test_duration_only_solves_refuse_what_the_full_solve_refuses(u, a0, vb, ab, d, gap, log_j, timed):
+    """A solve for a duration alone reads Ruckig's profile (did it brake first?) only for a
+    state near the velocity limit: it must refuse exactly the connections the full solve
+    refuses, and agree with it on the duration otherwise. States near V with the acceleration
+    pushing outward, the cases where Ruckig brakes."""
+    from planner.connections.c2 import NoConnection, _solver
+
+    V, A, J = 1.0, 2.0, 10.0 ** log_j
+    # |v| + a^2 / (2 J) = V (1 - gap): inside the limit or (gap < 0) beyond it; or v at 0.99 V
+    va = (1.0 - gap) * V - (a0 * A) ** 2 / (2.0 * J) if u > 0.5 else 0.99 * V
+    if va < -V:
+        return
+    args = (0.0, va, a0 * A, d, vb * V, ab * A, V, A, J, 1.5 if timed else None)
+    got = {}
+    for full in (True, False):
+        try:
+            r = _solver().solve(*args, full=full)
+            got[full] = r.duration if full else r
+        except NoConnection as exc:
+            got[full] = "refused" if "within V" in str(exc) else "failed"
+    assert got[True] == got[False]
