@@ -829,11 +829,30 @@ def _passes(S: int) -> list:
     seams = list(range(WINDOW, S, WINDOW))
     out = [[(a, b, True) for a, b in zip([0] + seams, seams + [S])]]
     if SEAM:
-        h = max(int(WINDOW * SEAM) // 2, 2)  # at least 4 stretches: 2 lost 1.4 % against the whole program
+        h = _seam_half()
         edges = sorted({0, S, *(e for s in seams for e in (max(s - h, 0), min(s + h, S)))})
         wins = {(max(s - h, 0), min(s + h, S)) for s in seams}
         out.append([(a, b, (a, b) in wins) for a, b in zip(edges[:-1], edges[1:])])
     return out
+
+
+def _seam_half() -> int:
+    """Stretches on each side of a seam in the second pass's windows: at least 2 (4-stretch windows:
+    2-stretch ones lost 1.4 % against the whole program)."""
+    return max(int(WINDOW * SEAM) // 2, 2)
+
+
+def warm_up(n_joints: int = 6, continuity=("C1", "C2")) -> None:
+    """Builds the compiled programs every long constrained program's windows use, whatever its
+    length (WINDOW stretches, and the second pass's windows across the seams), for arms of
+    ``n_joints`` joints, without the torque: a process that calls this before its first request
+    (a service's worker, a benchmark before it forks) does not pay their build in a plan (C1
+    about 0.15 s, C2 0.35 s on a 6-joint arm). The last window of a pass, shorter, depends on the
+    program's length and is built on first use."""
+    sizes = {WINDOW} | ({2 * _seam_half()} if SEAM else set())
+    for c in continuity:
+        for S in sorted(sizes):
+            _solver(S, n_joints, WINDOW_STEPS, c == "C2", True, True, None)
 
 
 def _refine_windows(start: Trajectory, args, kw, lim, rep: RefineReport, deadline: float) -> Trajectory:

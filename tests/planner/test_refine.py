@@ -727,6 +727,20 @@ def test_windows_come_within_a_percent_of_refining_the_whole_program(monkeypatch
 
 
 @needs_casadi
+def test_warm_up_builds_the_window_programs_ahead_and_changes_no_plan(monkeypatch):
+    monkeypatch.setattr(refine_mod, "WINDOW", 4)  # windows of 4 stretches; across the seams 4 too
+    before = planned(walk_problem(10, "C1", True))
+    refine_mod._solver.cache_clear()
+    refine_pkg.warm_up(6, ("C1",))
+    info = refine_mod._solver.cache_info()
+    refine_mod._solver(4, 6, refine_mod.WINDOW_STEPS, False, True, True, None)
+    assert refine_mod._solver.cache_info().hits == info.hits + 1  # built by warm_up
+    assert refine_mod._solver.cache_info().misses == info.misses
+    after = planned(walk_problem(10, "C1", True))
+    assert after.total_time == before.total_time and after.refine.windows == before.refine.windows
+
+
+@needs_casadi
 def test_windows_past_the_budget_keep_ocqs_pieces(monkeypatch):
     monkeypatch.setattr(refine_mod, "WINDOW", 4)
     monkeypatch.setattr(refine_mod, "REFINE_BUDGET", 0.0)  # no window may start
