@@ -276,4 +276,5 @@ def interpolating_states(t: np.ndarray, y: np.ndarray, v0: np.ndarray, v1: np.nd
     a = np.empty_like(y)
     a[:-1] = 2.0 * c1
     a[-1] = 6.0 * (tt[-1] / dxr[-1]) * dx[-1] + 2.0 * c1[-1]
-    return s, a
+    # (the spline's polynomial evaluation starts from 0.0 + ...: a zero comes out as +0.0)
+    return 0.0 + s, 0.0 + a

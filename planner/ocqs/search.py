@@ -296,12 +296,12 @@ def _search_kernel(cA, dA, cB, dB, ps, vs, pe, ve, pmin, pmax, vanished, stop,
             if constrained:
                 total[j] = synced
             else:  # the joint's own time: its pairs, then its connections (Fitter.totals)
-                sd, sc = 0.0, 0.0
+                durs, conns = np.empty(n), np.empty(n - 1)
                 for k in range(n):
-                    sd += dA[k, j] + dB[k, j]
+                    durs[k] = dA[k, j] + dB[k, j]
                 for k in range(n - 1):
-                    sc += min_time_scalar(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], vlim[j], alim[j])
-                total[j] = sd + sc
+                    conns[k] = min_time_scalar(pe[k, j], ve[k, j], ps[k + 1, j], vs[k + 1, j], vlim[j], alim[j])
+                total[j] = _axis0_sum(durs, N) + _axis0_sum(conns, N)
             if exchanged:
                 u[j] += 1.0
             # The first phase of a round may go as far as the joint's range; a later phase
@@ -321,6 +321,73 @@ def _search_kernel(cA, dA, cB, dB, ps, vs, pe, ve, pmin, pmax, vanished, stop,
                 idle[k, j] = 0
                 base_same[k, j], base_apart[k, j] = o_same[k, j], o_apart[k, j]
             phase_start[j] = total[j]
+
+
+@njit(cache=True)
+def _axis0_sum(x, N):
+    """A column x of an (len(x), N) array summed as numpy's sum(axis=0) sums it: in order
+    when N > 1 (the rows are added one by one), pairwise for a single column (numpy then
+    reduces along the contiguous axis: :func:`_pairwise_sum`)."""
+    if N == 1:
+        return _pairwise_sum(x, 0, x.shape[0])
+    r = 0.0
+    for v in x:
+        r += v
+    return r
+
+
+@njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """numpy's pairwise summation of a[lo:lo + n] (its pairwise_sum for doubles): a block
+    of up to 128 as :func:`_pairwise_block`, a longer run as the sum of its two halves
+    (the first a multiple of 8), each summed so. Without recursion (numba's cache cannot
+    load a recursive function): the halves are walked depth first on a stack."""
+    if n <= 128:
+        return _pairwise_block(a, lo, n)
+    los, ns, stage, left = np.empty(64, np.int64), np.empty(64, np.int64), np.zeros(64, np.int64), np.empty(64)
+    top, los[0], ns[0] = 0, lo, n
+    while True:
+        if ns[top] > 128:  # split: the left half first (stage 1: its sum pending)
+            h = ns[top] // 2
+            h -= h % 8
+            stage[top] = 1
+            top += 1
+            los[top], ns[top], stage[top] = los[top - 1], h, 0
+            continue
+        r = _pairwise_block(a, los[top], ns[top])
+        top -= 1
+        while top >= 0 and stage[top] == 2:  # a right half done: its run is left + right
+            r = left[top] + r
+            top -= 1
+        if top < 0:
+            return r
+        # a left half done: keep it, then the right half
+        h = ns[top] // 2
+        h -= h % 8
+        left[top], stage[top] = r, 2
+        top += 1
+        los[top], ns[top], stage[top] = los[top - 1] + h, ns[top - 1] - h, 0
+
+
+@njit(cache=True)
+def _pairwise_block(a, lo, n):
+    """numpy's pairwise_sum for n <= 128 terms: fewer than 8 in order from 0, else 8
+    interleaved partial sums, added pairwise, then the rest in order."""
+    if n < 8:
+        r = 0.0
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    m = n - n % 8
+    for i in range(lo + 8, lo + m, 8):
+        r0, r1, r2, r3 = r0 + a[i], r1 + a[i + 1], r2 + a[i + 2], r3 + a[i + 3]
+        r4, r5, r6, r7 = r4 + a[i + 4], r5 + a[i + 5], r6 + a[i + 6], r7 + a[i + 7]
+    r = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    for i in range(lo + m, lo + n):
+        r += a[i]
+    return r
 
 
 @njit(cache=True)

@@ -22,6 +22,15 @@ def _case(seed: int):
     return t, y, v0, v1
 
 
+def test_a_zero_slope_is_positive_zero():
+    # found by a differential review: the slope solve gives -0.0 here, scipy's evaluation +0.0
+    t, y = np.array([0.0, 3.0, 6.0]), np.array([[-1.0], [0.5], [-0.5]])
+    v0, v1 = np.array([1.0]), np.array([-0.5])
+    v, _ = interpolating_states(t, y, v0, v1)
+    sp = CubicSpline(t, y, bc_type=((1, v0), (1, v1)))
+    assert v[1, 0] == 0.0 and not np.signbit(v[1, 0]) and not np.signbit(sp(t, 1)[1, 0])
+
+
 @pytest.mark.parametrize("seed", range(300))
 def test_interior_knot_states_are_scipys(seed):
     t, y, v0, v1 = _case(seed)
@@ -29,6 +38,9 @@ def test_interior_knot_states_are_scipys(seed):
     v, a = interpolating_states(t, y, v0, v1)
     np.testing.assert_array_equal(v[1:-1], sp(t, 1)[1:-1])
     np.testing.assert_array_equal(a[1:-1], sp(t, 2)[1:-1])
+    # the sign of a zero too (a -0.0 would reach the pairs' coefficients and the response)
+    np.testing.assert_array_equal(np.signbit(v[1:-1]), np.signbit(sp(t, 1)[1:-1]))
+    np.testing.assert_array_equal(np.signbit(a[1:-1]), np.signbit(sp(t, 2)[1:-1]))
     # the first knot bit for bit too; the last knot's to the rounding (the spline's values there
     # are its last interval's polynomial at its far end)
     np.testing.assert_array_equal(v[0], sp(t, 1)[0])

@@ -106,3 +106,43 @@ def test_spline_states_never_slow_a_c1_plan(case):
     searched = plan_verified(random_problem(*case))
     p = plan_verified(random_problem(*case, spline_states=True))
     assert p.total_time <= searched.total_time * (1 + 1e-12)
+
+
+@pytest.mark.parametrize("N", [1, 2, 3, 6])
+@pytest.mark.parametrize("n", [1, 2, 7, 8, 9, 15, 16, 17, 127, 128, 129, 200, 257, 1000, 1027])
+def test_the_compiled_search_sums_a_joints_times_as_numpy_does(n, N):
+    # the unconstrained search's per-joint totals, once numpy's sum(axis=0): in order over the
+    # rows for several joints, pairwise along the column for one (found by a differential
+    # review of the compiled search: a one-joint tol between the two sums' gains ran one more phase)
+    from planner.ocqs.search import _axis0_sum
+
+    x = np.random.default_rng(n * 10 + N).normal(size=n) * 10.0 ** np.random.default_rng(n).uniform(-6, 6, n)
+    assert _axis0_sum(x, N) == np.ascontiguousarray(np.tile(x[:, None], (1, N))).sum(axis=0)[0]
+
+
+def test_one_joint_tol_between_two_summation_orders_keeps_numpys_decision():
+    # the case the review found: tol placed between the phase-6 gain of numpy's pairwise sum and
+    # that of an in-order sum; numpy's (the search before it was compiled) stops after 7 phases
+    rng = np.random.default_rng(0)
+    via = np.array([-0.7251805046864832, -0.9328549149811252, -0.9474173317936855, 0.48135169259581645,
+                    0.17239633201259152, -0.06316137260747712, -0.6381277005715666, -0.5865667661264147,
+                    -0.5984863542939551, -1.2730002043189255, -2.362850779389259, -3.4971250112123258,
+                    -2.0738235666442915, -0.5323267369633264, -1.8566428040463714, -1.403025593159717,
+                    0.21163926146054335, 0.26319569244472546, -0.35652605621236316, -1.7358313096472437,
+                    -2.7810399091359415, -2.9154911091154343, -2.8919739576920476, -3.4753165975793348,
+                    -4.553634691443112, -4.915431677550998, -5.372647303004202, -5.715205584234778,
+                    -5.160849207986615, -4.475507793469382, -3.5058622578312972, -3.9175604780795092,
+                    -3.130343783793759, -3.27485993003226, -3.7320343487397185, -3.8890062703033363,
+                    -5.224835907122363, -5.758033065700913, -5.073162635838237, -4.266600782127309,
+                    -2.9744435697778124, -3.7605622835708106, -1.8700049265837846, -1.2589812682128998,
+                    -0.326474102224925, -0.3955191993866163, 0.9836564333071927, 1.1349461775843954,
+                    0.3512893592581271, 0.9375700611923222, 1.1008547693208859, 0.8929891013988585,
+                    0.017706833975241976, -0.26562322308671577, 0.026186429250922072, 0.4534910267315966,
+                    -0.4213944715771262, 0.5263144640337019, 2.08057797275947])[:, None]
+    del rng
+    lim = Limits(velocity=[0.826191381375508], acceleration=[1.1206281274103744], jerk=[3.7839923144069627],
+                 lower=[-np.inf], upper=[np.inf])
+    p = plan_verified(Problem(via_points=via, limits=lim, mode="unconstrained", search=SearchOptions(
+        tol=1.2949600922e-05, theta_div=0.30973573263414206, spline_states=False)))
+    row = p.per_joint[0]
+    assert (row.search_phases, row.searched_paths) == (7, 189)
