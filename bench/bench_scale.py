@@ -75,14 +75,20 @@ def run_case(n: int, continuity: str, refine: bool) -> dict:
 
 
 def warm_up() -> None:
-    """The compiled kernels and the refinement's solver loaded once, before the children fork
-    (two small walks per request: a kernel compiled or loaded on first use is shared by them)."""
+    """The compiled kernels and the refinement's solvers loaded once, before the children fork
+    (two small walks per request: a kernel compiled or loaded on first use is shared by them),
+    and the refinement's window programs, which a long program's windows use whatever its
+    length (``planner.refine.warm_up``, as the service's processes do when they start)."""
     for continuity, refine in CASES:
         try:
             for n in (4, 12):
                 plan(problem(random_walk(n, 0), continuity, refine))
         except Exception as exc:  # the refine extra may be missing: its rows will say so
             print(f"warm-up {continuity}{' + refine' if refine else ''}: {type(exc).__name__}: {exc}")
+    from planner import refine as refinement
+
+    if refinement.available():
+        refinement.warm_up(6)
 
 
 def in_child(budget: float, n: int, continuity: str, refine: bool) -> dict | None:
