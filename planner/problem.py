@@ -130,9 +130,17 @@ class Problem:
         if self.dynamics_method not in DYNAMICS_METHODS:
             raise InvalidProblem(f"must be one of {', '.join(DYNAMICS_METHODS)}", field="dynamics_method")
         s = self.search
-        if not (np.all(np.isfinite(s.theta_div)) and np.all(np.asarray(s.theta_div) > 0)):
+        try:
+            theta_div, tol = np.asarray(s.theta_div, dtype=float), np.asarray(s.tol, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidProblem("must be numbers", field="search") from None
+        if theta_div.shape not in ((), (N,)):
+            raise InvalidProblem(f"must be one number, or one per joint ({N})", field="search.theta_div")
+        if not (np.all(np.isfinite(theta_div)) and np.all(theta_div > 0)):
             raise InvalidProblem("must be positive", field="search.theta_div")
-        if not (np.isfinite(s.tol) and s.tol > 0):
+        if tol.shape != ():
+            raise InvalidProblem("must be one number", field="search.tol")
+        if not (np.isfinite(tol) and tol > 0):
             raise InvalidProblem("must be positive", field="search.tol")
         if not isinstance(s.spline_states, (bool, np.bool_)):
             raise InvalidProblem("must be true or false", field="search.spline_states")

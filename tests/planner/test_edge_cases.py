@@ -576,15 +576,26 @@ def test_bad_intervals_are_invalid(h):
     assert_invalid("intervals", intervals=h)
 
 
-@pytest.mark.parametrize("opt", [dict(theta_div=0.0), dict(theta_div=-0.1), dict(theta_div=np.nan)],
-                         ids=["zero", "negative", "nan"])
+@pytest.mark.parametrize("opt", [dict(theta_div=0.0), dict(theta_div=-0.1), dict(theta_div=np.nan),
+                                 dict(theta_div=np.full((2, 2), 0.1)), dict(theta_div=[0.1, 0.2, 0.3])],
+                         ids=["zero", "negative", "nan", "2-d", "one-per-joint-of-three"])
 def test_bad_search_step_is_invalid(opt):
+    # (a step per joint of another length, or a table of them, had ended in an internal error)
     assert_invalid("search.theta_div", search=SearchOptions(**opt))
 
 
-@pytest.mark.parametrize("tol", [0.0, -1.0, np.inf], ids=["zero", "negative", "inf"])
+@pytest.mark.parametrize("tol", [0.0, -1.0, np.inf, np.array([0.01]), [0.01, 0.02]],
+                         ids=["zero", "negative", "inf", "array", "list"])
 def test_bad_search_tolerance_is_invalid(tol):
+    # (an array of one tolerance had passed and ended in an internal error)
     assert_invalid("search.tol", search=SearchOptions(tol=tol))
+
+
+def test_a_search_step_per_joint_plans():
+    p = plan_verified(Problem(via_points=[[0.0, 0.0], [1.0, -0.5], [0.2, 0.4]],
+                              limits=Limits([1.0, 2.0], [1.0, 3.0], [5.0, 5.0], [-2.0, -2.0], [2.0, 2.0]),
+                              search=SearchOptions(theta_div=[0.1, 0.05])))
+    assert p.total_time > 0
 
 
 def test_wrong_number_of_joint_names_is_invalid():
