@@ -290,6 +290,15 @@ def plan(problem: Problem) -> Plan:
                 plain.notes.append("planned with the report's construction: the plan from the spline states did "
                                    f"not pass the verifier ({'; '.join(result.verification.violations[:2])})")
                 return plain
+        if not result.verification.ok and problem.intervals is not None:
+            # intervals given that lay the spline out over a plan beyond what pieces at absolute
+            # times resolve (found: intervals from 3e-6 to 2e5 s, a plan of 1.2e8 s whose junction
+            # missed by 1.07e-9 of the range): the planner's own intervals
+            own = plan(replace(problem, intervals=None))
+            if own.verification.ok:
+                own.notes.append("planned with the planner's own intervals: the plan from the intervals given did "
+                                 f"not pass the verifier ({'; '.join(result.verification.violations[:2])})")
+                return own
         return result
     except InfeasibleProblem as exc:
         # a moving boundary state with no connection to the rest (it cannot brake, or keep

@@ -662,3 +662,28 @@ def test_joints_tied_as_the_slowest_reach_stop_and_go(via):
     assert_verified(p)
     n = p.problem.n
     assert p.total_time <= 2.0 * (n - 1) * (1 + 1e-12)
+
+
+def test_intervals_that_lay_out_a_plan_beyond_resolution_give_way_to_the_planners_own():
+    # found by a differential review: intervals from 3e-6 to 2e5 s with the search off laid the
+    # spline over a 1.2e8 s plan whose junction missed by 1.07e-9 of the range, refused by the
+    # verifier; the plan of the planner's own intervals is verified and says why it was taken
+    via = np.array([0.09368524180831102, 0.027821842135231714, 0.12220874758603814, 0.013249820550550004,
+                    0.004206756796036371, 0.010960217591600385, 0.12166835228168428, -0.02138012040212965,
+                    -0.13437521516924736, -0.30990253991212086, -0.38786607630425335, -0.5436560671692403,
+                    -0.517608653593223, -0.6093243791432463, -0.6653967289796999, -0.5132543343830597,
+                    -0.4810030436724519, -0.5265962640503169, -0.48995387257811285, -0.44639901654197556,
+                    -0.35990282979447596, -0.41929162302929185, -0.4029775605520259])[:, None]
+    intervals = np.array([18.375240485084717, 11.516589220872222, 0.5343882725692449, 94.97914999783487,
+                          5740.976240534726, 4.6064106132472395e-06, 0.001611646251175849, 0.00014588064825300253,
+                          0.048704888835339334, 0.00406981722606582, 0.07084531516204821, 0.00845631050589676,
+                          121925.26621437487, 0.002395480438323049, 297.8636768126616, 0.05645019772622374,
+                          0.0003732018441580573, 1.0876071614373222, 3353.0011384651693, 7.512012806940888e-05,
+                          221648.5924900225, 2.52585364220825e-06])
+    lim = Limits([1.7727550273632835], [2.5377047266474504], [2.753151376215063], [-np.inf], [np.inf])
+    problem = Problem(via_points=via, limits=lim, mode="unconstrained", intervals=intervals,
+                      search=SearchOptions(enabled=False, theta_div=0.1841719))
+    p = plan(problem)
+    assert p.verification.ok, p.verification.violations
+    assert verify(p.trajectory, problem).ok
+    assert any("own intervals" in n for n in p.notes)
