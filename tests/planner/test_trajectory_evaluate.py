@@ -5,8 +5,7 @@ every kind and at times inside, at and beyond the breaks."""
 import numpy as np
 import pytest
 
-from planner import plan
-from planner import poly
+from planner import plan, poly
 from tests.helpers import stress
 
 
