@@ -46,7 +46,9 @@ VOLUME /home/ocqs/.local/share/ocqs
 
 EXPOSE 8000 8080
 
-HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
+# a container's first start compiles the planner's kernels into numba's cache (about 100 s on
+# 2 cores) before /health answers: the start period covers it
+HEALTHCHECK --interval=30s --timeout=5s --start-period=300s --retries=3 \
     CMD ["python", "-c", "import os, sys, urllib.request; url = 'http://127.0.0.1:%s/health' % os.environ.get('OCQS_PORT', '8000'); sys.exit(0 if urllib.request.urlopen(url, timeout=4).status == 200 else 1)"]
 
 CMD ["ocqs", "serve", "--host", "0.0.0.0"]

@@ -81,10 +81,8 @@ _warm = False  # this process has warmed up (a child forked from the forkserver 
 
 def warm_up() -> None:
     """Plan small problems once, C1 and C2, and the report's case with its dynamics: the first
-    plan of a process loads the compiled kernels (numba's cache) and Pinocchio's model. With
-    the refinement installed, its window programs for 6-joint arms are built too (what every
-    long refined program of a 6-joint arm uses; 0.15 s in C1, 0.35 s in C2)."""
-    from planner import Limits, Problem, refine
+    plan of a process loads the compiled kernels (numba's cache) and Pinocchio's model."""
+    from planner import Limits, Problem
     from planner.wire import PUMA_EXAMPLE
 
     global _warm
@@ -93,8 +91,6 @@ def warm_up() -> None:
             plan(Problem([[0.0], [1.0], [0.5]], Limits([1.0], [1.0], [1.0], [-2.0], [2.0]), continuity=continuity))
         req = PlanRequest.model_validate({**PUMA_EXAMPLE, "sample_rate": 10})
         compute_plan(req, "warm-up", 100_000)
-        if refine.available():
-            refine.warm_up(6)
         _warm = True
     except Exception:  # never stop the server for this
         log.exception("warm-up plan failed")

@@ -354,7 +354,9 @@ def test_replayed_cmd_answers_health_and_its_healthcheck_passes(replay):
     env = clean_env(replay.venv, {**replay.env, "OCQS_HOST": "127.0.0.1", "OCQS_PORT": str(port),
                                   "OCQS_VIEWER_HOST": "127.0.0.1", "OCQS_VIEWER_PORT": str(viewer_port)})
     cmd = ["127.0.0.1" if a == "0.0.0.0" else a for a in replay.cmd]
-    with running(cmd, replay.workdir, env, port, replay.venv.parent / "server.log"):
+    # a fresh image's first start compiles the planner's kernels into numba's cache (about
+    # 100 s on a 2-core machine) before its workers are warm and /health answers
+    with running(cmd, replay.workdir, env, port, replay.venv.parent / "server.log", timeout=300.0):
         health = httpx.get(f"http://127.0.0.1:{port}/health", timeout=10).json()
         assert health["status"] == "ok"
         assert health["version"] == project_version()
