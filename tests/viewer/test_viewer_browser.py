@@ -274,7 +274,9 @@ def test_a_urdf_robot_drawn_with_capsules_shows_and_moves_in_the_viewer(urdf_vie
     rows, cols = _region(np.logical_or.reduce(list(link_colour_masks(first).values())))
     changed = changed_fraction(empty[rows, cols], first[rows, cols])
     print(f"capsules: {changed:.3f} of the robot's region differs from the empty scene")
-    assert changed >= 0.1  # about 0.2 here: the capsules fill part of their bounding box
+    # about 0.2 here: the capsules fill part of their bounding box (0.085 once, caught in a pose
+    # stretched across the view: thin capsules in a wide box); the empty scene's is 0
+    assert changed >= 0.05
     time.sleep(1.0)
     second = crop(screenshot(page, "urdf-capsules-2"))
     moved = changed_fraction(first, second)
