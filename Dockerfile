@@ -32,6 +32,13 @@ COPY . .
 RUN pip install --no-deps . \
  && rm -rf build ./*.egg-info
 
+# The planner's kernels compiled ahead of time into the installed package (numba's pycc; it
+# needs a C compiler for this step alone, removed after it): a process plans without importing
+# numba or compiling anything, from its first request (-P: the installed package, not ./planner).
+RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
+ && python -P -m planner kernels build \
+ && apt-get purge -y --auto-remove gcc libc6-dev && rm -rf /var/lib/apt/lists/*
+
 USER ocqs
 
 # Bind every interface inside the container; one viewer per process, so one process per container.
@@ -46,9 +53,7 @@ VOLUME /home/ocqs/.local/share/ocqs
 
 EXPOSE 8000 8080
 
-# a container's first start compiles the planner's kernels into numba's cache (about 100 s on
-# 2 cores) before /health answers: the start period covers it
-HEALTHCHECK --interval=30s --timeout=5s --start-period=300s --retries=3 \
+HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
     CMD ["python", "-c", "import os, sys, urllib.request; url = 'http://127.0.0.1:%s/health' % os.environ.get('OCQS_PORT', '8000'); sys.exit(0 if urllib.request.urlopen(url, timeout=4).status == 200 else 1)"]
 
 CMD ["ocqs", "serve", "--host", "0.0.0.0"]

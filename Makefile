@@ -14,7 +14,7 @@ PYTEST_ARGS ?=
 PIP_TOOLS   := pip-tools==7.6.2
 LOCK_ARGS   ?=
 
-.PHONY: run test lint venv chromium redis lock lock-check clean
+.PHONY: run test lint venv kernels chromium redis lock lock-check clean
 
 # The exact versions of requirements.lock (every dependency and the extras in EXTRAS), then
 # the package itself without resolving anything again.
@@ -26,7 +26,13 @@ $(STAMP): pyproject.toml requirements.lock Makefile
 
 venv: $(STAMP)
 
-run: $(STAMP)
+# The planner's kernels compiled ahead of time (numba's pycc; a minute): a process then plans
+# without importing numba. A no-op when the module for this source exists; without it (or after
+# a kernel is edited) the kernels are compiled just in time, as numba's cache holds them.
+kernels: $(STAMP)
+	@$(BIN)/python -m planner kernels build
+
+run: $(STAMP) kernels
 	@echo "ocqs: page and API on http://$${OCQS_HOST:-127.0.0.1}:$${OCQS_PORT:-8000}/ (docs at /docs)," \
 	      "viewer on port $${OCQS_VIEWER_PORT:-8080}; Ctrl-C stops"
 	OCQS_VIEWER=$${OCQS_VIEWER:-true} exec $(BIN)/ocqs serve
@@ -78,10 +84,10 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 # pytest exits 5 when it collected no test: that is a failure here, never a silent pass.
-test: lock-check $(STAMP) chromium redis lint
+test: lock-check $(STAMP) kernels chromium redis lint
 	@$(BIN)/python -m pytest $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests (exit 5): failing"; fi; \
 	exit $$rc
 
 clean:
-	rm -rf $(VENV) build dist *.egg-info
+	rm -rf $(VENV) build dist *.egg-info planner/_kernels_*

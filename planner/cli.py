@@ -127,5 +127,13 @@ def main(argv: list[str] | None = None) -> int:
                                 "verified.")
     sub = p.add_subparsers(dest="command", required=True)
     add_plan_arguments(sub.add_parser("plan", help="plan a request file and print the response (JSON, CSV or ROS 2)"))
+    k = sub.add_parser("kernels", help="the compiled kernels: build the ahead-of-time module for this source, say "
+                       "which are in use (status), or record the argument types a pytest run calls them with")
+    k.add_argument("action", choices=("build", "status", "record"))
+    k.add_argument("pytest_args", nargs=argparse.REMAINDER, help="for record: pytest's arguments")
     args = p.parse_args(argv)
+    if args.command == "kernels":
+        from . import compiled
+
+        return compiled.main([args.action, *args.pytest_args])
     return cmd_plan(args)

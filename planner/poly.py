@@ -10,7 +10,8 @@ same computation for one piece inside compiled kernels (numba), and a test keeps
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .compiled import njit
 
 
 def value(c, s):

@@ -21,8 +21,8 @@ with moving ends too. Every piece is a theorem in docs/ALGORITHM.md ("Lower boun
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from ..tolerances import position_tolerance
 
 # Both bounds hold for every plan the verifier passes, not only for exact ones. Its limit

@@ -24,8 +24,8 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from .table import Connection, ConnectionTable, Timing, connection_limits, ends_moving, no_dwell
 
 if TYPE_CHECKING:

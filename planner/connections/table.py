@@ -7,9 +7,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from .. import poly
+from ..compiled import njit
 from ..errors import InfeasibleProblem
 from ..poly import position_range_scalar
 from ..tolerances import bounds_tolerance

@@ -16,7 +16,8 @@ sub-intervals 3k and 3k+1 (knots 3k .. 3k+2), the quadratic after it is sub-inte
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from ..compiled import njit
 
 
 def via_knot(k: np.ndarray | int, n: int):

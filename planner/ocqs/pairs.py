@@ -10,8 +10,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from ..poly import position_range_scalar
 from ..tolerances import bounds_tolerance
 

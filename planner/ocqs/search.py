@@ -25,8 +25,8 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from ..connections.c1 import _constrained_total, constrained_total, min_time, min_time_scalar, next_feasible_scalar
 from ..tolerances import bounds_tolerance
 from .layout import ClampedSpline, _solve_kernel, knot_positions, knot_times

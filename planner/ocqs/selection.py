@@ -20,8 +20,8 @@ import heapq
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from ..compiled import njit
 from ..connections.c1 import min_time_scalar
 from ..connections.c1 import min_time_scalar as c1_min_time
 from ..connections.c1 import next_feasible_scalar as c1_next_feasible

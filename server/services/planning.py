@@ -81,7 +81,8 @@ _warm = False  # this process has warmed up (a child forked from the forkserver 
 
 def warm_up() -> None:
     """Plan small problems once, C1 and C2, and the report's case with its dynamics: the first
-    plan of a process loads the compiled kernels (numba's cache) and Pinocchio's model."""
+    plan of a process loads the compiled kernels (the ahead-of-time module, or numba's cache
+    when it is not built) and Pinocchio's model."""
     from planner import Limits, Problem
     from planner.wire import PUMA_EXAMPLE
 

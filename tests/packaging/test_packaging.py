@@ -39,8 +39,11 @@ README = ROOT / "README.md"
 
 pytestmark = pytest.mark.packaging
 
-# RUN lines the replay does not execute: they change the machine, not the Python environment.
-SYSTEM_COMMANDS = {"useradd", "adduser", "groupadd", "addgroup", "chown", "mkdir"}
+# Commands of RUN lines (each part of an `a && b`) the replay does not execute: they change the
+# machine (users, folders, Debian's packages: the C compiler the kernels' build needs is on this
+# machine already), not the Python environment; and those it runs in the fresh environment.
+SYSTEM_COMMANDS = {"useradd", "adduser", "groupadd", "addgroup", "chown", "mkdir", "apt-get"}
+PYTHON_COMMANDS = {"python", "pip", "rm"}
 
 
 # ---- the Dockerfile, parsed -----------------------------------------------------------
@@ -239,13 +242,14 @@ def replay(instructions, tmp_path_factory) -> Replay:
             for src in sources:
                 copy_context(src, (workdir / dest).resolve())
         elif word == "RUN":
-            if "pip install" in args:
-                done = subprocess.run(["sh", "-c", args], cwd=workdir, env=clean_env(venv, docker_env),
+            for part in args.split("&&"):
+                program, *words = shlex.split(part)
+                if program in SYSTEM_COMMANDS or (program == "rm" and any(w.startswith("/") for w in words)):
+                    continue
+                assert program in PYTHON_COMMANDS, f"the replay does not know how to run: RUN {part}"
+                done = subprocess.run(["sh", "-c", part], cwd=workdir, env=clean_env(venv, docker_env),
                                       capture_output=True, text=True, timeout=900)
-                assert done.returncode == 0, f"RUN {args}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
-            else:
-                program = shlex.split(args)[0]
-                assert program in SYSTEM_COMMANDS, f"the replay does not know how to run: RUN {args}"
+                assert done.returncode == 0, f"RUN {part}\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
         elif word == "CMD":
             cmd = exec_form(args)
         elif word == "HEALTHCHECK":
@@ -331,6 +335,25 @@ def test_replayed_image_has_the_package_installed_not_the_source(replay):
     assert shutil.which(replay.cmd[0], path=str(replay.venv / "bin")), f"{replay.cmd[0]} is not installed"
 
 
+def test_replayed_image_has_its_kernels_compiled_ahead_of_time(replay):
+    """The image's RUN line built the kernels' extension module into the installed package:
+    a plan there never imports numba (nor compiles anything)."""
+    venv_python = replay.venv / "bin" / "python"
+    done = subprocess.run([str(venv_python), "-I", "-m", "planner", "kernels", "status"], cwd=replay.workdir,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("kernels: aot"), done.stdout
+    code = ("import sys, planner; from planner.wire import PUMA_EXAMPLE, PlanRequest, plan_request; "
+            "r = plan_request(PlanRequest.model_validate(PUMA_EXAMPLE)); "
+            "print(r.report.checks.ok, 'numba' in sys.modules, planner.__file__)")
+    done = subprocess.run([str(venv_python), "-I", "-c", code], cwd=replay.workdir, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    ok, numba_loaded, where = done.stdout.split()
+    assert (ok, numba_loaded) == ("True", "False"), done.stdout
+    assert Path(where).is_relative_to(replay.venv)
+
+
 def test_wheel_builds_and_carries_the_data_files(replay, tmp_path):
     done = subprocess.run([str(replay.venv / "bin" / "python"), "-m", "pip", "wheel", "--no-deps", "--quiet",
                            "--wheel-dir", str(tmp_path), str(replay.workdir)],
@@ -344,7 +367,8 @@ def test_wheel_builds_and_carries_the_data_files(replay, tmp_path):
     # not only in the clone.
     for folder in ("planner", "server", "viewer", "static"):
         for path in (ROOT / folder).rglob("*") if (ROOT / folder).is_dir() else ():
-            if path.is_file() and "__pycache__" not in path.parts and path.suffix != ".pyc":
+            built = path.name.startswith("_kernels_")  # compiled into the installed package, not shipped
+            if path.is_file() and "__pycache__" not in path.parts and path.suffix != ".pyc" and not built:
                 rel = path.relative_to(ROOT).as_posix()
                 assert any(n == rel or n.endswith("/" + rel) for n in names), f"{rel} is not in the wheel"
 
@@ -354,9 +378,8 @@ def test_replayed_cmd_answers_health_and_its_healthcheck_passes(replay):
     env = clean_env(replay.venv, {**replay.env, "OCQS_HOST": "127.0.0.1", "OCQS_PORT": str(port),
                                   "OCQS_VIEWER_HOST": "127.0.0.1", "OCQS_VIEWER_PORT": str(viewer_port)})
     cmd = ["127.0.0.1" if a == "0.0.0.0" else a for a in replay.cmd]
-    # a fresh image's first start compiles the planner's kernels into numba's cache (about
-    # 100 s on a 2-core machine) before its workers are warm and /health answers
-    with running(cmd, replay.workdir, env, port, replay.venv.parent / "server.log", timeout=300.0):
+    # the image's kernels were compiled when it was built: its workers are warm within seconds
+    with running(cmd, replay.workdir, env, port, replay.venv.parent / "server.log", timeout=120.0):
         health = httpx.get(f"http://127.0.0.1:{port}/health", timeout=10).json()
         assert health["status"] == "ok"
         assert health["version"] == project_version()
