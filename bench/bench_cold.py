@@ -54,7 +54,8 @@ if "aot" not in mode:
 
 
 def run(cmd, extra) -> float:
-    env = {**os.environ, **extra}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}  # caches as a user's install has
+    env.update(extra)
     t0 = time.perf_counter()
     done = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True)
     dt = time.perf_counter() - t0
