@@ -12,11 +12,11 @@ the next build). A process whose kernels are all ahead of time never imports num
 
 An ahead-of-time function checks nothing of its arguments (an integer array read as floats, a
 number read as an array: wrong results or a crash), so each call here first matches the
-arguments against an exported signature exactly as numba's dispatcher would type them (the
-dtype and the number of dimensions of each array, writeable unless the kernel was typed for a
-read-only one; a Python or numpy float for float64, an integer that is not a bool for int64),
-and anything else goes to the just-in-time kernel of the same function, compiled on its first
-such call. Arrays are exported with any layout (numba's "A"), so one export serves contiguous,
+arguments against an exported signature exactly as numba's dispatcher would type them
+(`_checker`: the dtype and the number of dimensions of each array, writeable unless the
+kernel was typed for a read-only one; a Python or numpy float for float64, an integer that is
+not a bool for int64), and anything else goes to the just-in-time kernel of the same
+function, compiled on its first such call. Arrays are exported with any layout (numba's "A"), so one export serves contiguous,
 Fortran-ordered and strided arrays alike; the results are those of the JIT to the bit (no
 fast-math in either, so no reassociation or fused multiply-add: a test compares the two).
 
@@ -127,36 +127,32 @@ def _decorate(func, options):
     return kernel
 
 
-def _arg_check(spec: str):
-    if spec in _SCALARS:
-        if spec == "float64":
-            return lambda x: isinstance(x, float)
-        if spec == "int64":
-            return lambda x: (type(x) is int and -(2**63) <= x < 2**63) or type(x) is _np().int64
-        return lambda x: type(x) is bool or type(x) is _np().bool_
-    dtype, rest = spec.split("[")
-    ndim = int(rest[0])
-    readonly = rest.endswith("r")
-    np = _np()
-    want = np.dtype(dtype)
-
-    def check(x):
-        return (type(x) is np.ndarray and x.dtype == want and x.ndim == ndim and x.flags.aligned
-                and (readonly or x.flags.writeable))
-
-    return check
-
-
 def _checker(spec: list[str]):
-    checks = [_arg_check(s) for s in spec]
-    n = len(checks)
-
-    def matches(args) -> bool:
-        if len(args) != n:
-            return False
-        return all(c(a) for c, a in zip(checks, args))
-
-    return matches
+    """A function of the argument tuple, True when it matches spec exactly: a float64 is a
+    Python or numpy float, an int64 an int (not a bool) in range or a numpy int64, a bool a
+    Python or numpy bool; an array is a numpy array (not a subclass) of the dtype and number
+    of dimensions, aligned, and writeable unless the spec allows read-only ("float64[2]r").
+    Generated as one expression: a call costs about a microsecond."""
+    np = _np()
+    env = {"ndarray": np.ndarray, "int64": np.int64, "bool_": np.bool_}
+    conds = [f"len(args) == {len(spec)}"]
+    for i, s in enumerate(spec):
+        a = f"args[{i}]"
+        if s == "float64":
+            conds.append(f"isinstance({a}, float)")
+        elif s == "int64":
+            conds.append(f"((type({a}) is int and {-(2**63)} <= {a} < {2**63}) or type({a}) is int64)")
+        elif s == "bool":
+            conds.append(f"(type({a}) is bool or type({a}) is bool_)")
+        else:
+            dtype, rest = s.split("[")
+            env[f"d{i}"] = np.dtype(dtype)
+            ndim = int(rest.split("]")[0])
+            writeable = "" if rest.endswith("r") else f" and {a}.flags.writeable"
+            conds.append(f"(type({a}) is ndarray and ({a}.dtype is d{i} or {a}.dtype == d{i}) and {a}.ndim == {ndim}"
+                         f" and {a}.flags.aligned{writeable})")
+    exec("def matches(args):\n    return " + " and ".join(conds) + "\n", env)
+    return env["matches"]
 
 
 def _np():

@@ -161,8 +161,7 @@ def test_every_kernel_module_is_hashed_and_every_signature_parses():
         assert qual.rsplit(".", 1)[0] in compiled.KERNEL_MODULES, qual
         for sig in sigs:
             assert sig[-1].startswith("-> "), (qual, sig)
-            for spec in sig[:-1]:
-                assert compiled._arg_check(spec) is not None
+            assert compiled._checker(sig[:-1]) is not None
     for name in compiled.KERNEL_MODULES:
         assert compiled._module_file(name).exists(), name
         assert "compiled import njit" in compiled._module_file(name).read_text(), name
@@ -172,16 +171,24 @@ def test_every_kernel_module_is_hashed_and_every_signature_parses():
             assert name in compiled.KERNEL_MODULES, f"{name} has kernels: list it in KERNEL_MODULES"
 
 
+def _check(spec: str):
+    one = compiled._checker([spec])
+    return lambda x: one((x,))
+
+
 def test_the_argument_checks_take_exactly_what_numba_would_type_so():
-    f64, i64, b = compiled._arg_check("float64"), compiled._arg_check("int64"), compiled._arg_check("bool")
+    f64, i64, b = _check("float64"), _check("int64"), _check("bool")
     assert f64(1.5) and f64(np.float64(2.0)) and not f64(1) and not f64(np.float32(1.0)) and not f64(True)
     assert i64(3) and i64(np.int64(3)) and not i64(True) and not i64(np.int32(3)) and not i64(2**63) and not i64(1.0)
     assert b(True) and b(np.bool_(False)) and not b(1)
-    arr = compiled._arg_check("float64[2]")
-    ro = compiled._arg_check("float64[2]r")
+    arr = _check("float64[2]")
+    ro = _check("float64[2]r")
     x = np.zeros((2, 3))
     assert arr(x) and arr(x.T) and arr(x[:, ::2]) and not arr(x[0]) and not arr(x.astype(np.float32))
     assert not arr(np.zeros((2, 3), dtype=np.int64)) and not arr(1.0) and not arr(x.tolist())
     y = x.copy()
     y.flags.writeable = False
     assert not arr(y) and ro(y) and ro(x)
+    two = compiled._checker(["float64[1]", "int64"])
+    assert two((np.zeros(3), 2)) and not two((np.zeros(3),)) and not two((np.zeros(3), 2, 1))
+    assert not two((np.zeros(3), 2.0)) and not two((np.zeros(3).view(np.int64), 2))
