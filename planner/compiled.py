@@ -28,11 +28,13 @@ from __future__ import annotations
 import hashlib
 import importlib
 import json
+import logging
 import os
 import sys
 import types as pytypes
 from pathlib import Path
 
+log = logging.getLogger(__name__)
 _HERE = Path(__file__).resolve().parent
 SIGNATURES = _HERE / "kernels.json"
 
@@ -180,6 +182,9 @@ class _Kernel:
             for fn, matches in self._exports:
                 if matches(args):
                     return fn(*args)
+        if self._jit is None:
+            log.info("%s.%s: arguments no export takes (%s): compiled just in time", self.__module__,
+                     self.__qualname__, ", ".join(_describe(a) for a in args))
         return self.jit()(*args, **kwargs)
 
     def jit(self):
@@ -200,6 +205,12 @@ class _Kernel:
             clone.__kwdefaults__ = func.__kwdefaults__
             self._jit = numba.njit(**self._options)(clone)
         return self._jit
+
+
+def _describe(x) -> str:
+    if type(x).__name__ == "ndarray":
+        return f"{x.dtype}[{x.ndim}]" + ("" if x.flags.writeable else "r")
+    return type(x).__name__
 
 
 def _global_names(code) -> set[str]:
