@@ -26,11 +26,13 @@ $(STAMP): pyproject.toml requirements.lock Makefile
 
 venv: $(STAMP)
 
-# The planner's kernels compiled ahead of time (numba's pycc; a minute): a process then plans
-# without importing numba. A no-op when the module for this source exists; without it (or after
-# a kernel is edited) the kernels are compiled just in time, as numba's cache holds them.
+# The planner's kernels compiled ahead of time (numba's pycc, which needs a C compiler; about a
+# minute): a process then plans without importing numba. A no-op when the module for this source
+# exists. Without it (no compiler, or a kernel edited since) numba compiles them just in time,
+# into its cache: slower to start, the same plans (the packaging test insists on the build).
 kernels: $(STAMP)
-	@$(BIN)/python -m planner kernels build
+	@$(BIN)/python -m planner kernels build || \
+	  echo "make: the kernels were not compiled ahead of time (see above); numba compiles them on first use"
 
 run: $(STAMP) kernels
 	@echo "ocqs: page and API on http://$${OCQS_HOST:-127.0.0.1}:$${OCQS_PORT:-8000}/ (docs at /docs)," \

@@ -347,6 +347,9 @@ def main(argv: list[str]) -> int:
     if argv[0] == "status":
         print(f"kernels: {mode()} ({module_name()})")
         return 0
+    if argv[0] == "build" and mode() == "aot":
+        print(f"kernels: up to date ({module_name()})")
+        return 0
     if os.environ.get("OCQS_KERNELS") != "jit":  # decided before any kernel module is imported
         import subprocess
 
