@@ -42,7 +42,12 @@ RUN apt-get update && apt-get install -y --no-install-recommends gcc libc6-dev \
 USER ocqs
 
 # Bind every interface inside the container; one viewer per process, so one process per container.
-ENV OCQS_HOST=0.0.0.0 \
+# PYTHONSAFEPATH: no Python here puts its working directory (/app, the copied source) first on
+# its path. The planning workers fork from a forkserver started with `python -c`, which did
+# (Python 3.11's forkserver ignores the parent's path): they ran /app's source, without the
+# kernels compiled into the installed package, and compiled them again on the first start.
+ENV PYTHONSAFEPATH=1 \
+    OCQS_HOST=0.0.0.0 \
     OCQS_PORT=8000 \
     OCQS_VIEWER=true \
     OCQS_VIEWER_HOST=0.0.0.0 \

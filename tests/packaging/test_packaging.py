@@ -354,6 +354,26 @@ def test_replayed_image_has_its_kernels_compiled_ahead_of_time(replay):
     assert Path(where).is_relative_to(replay.venv)
 
 
+def test_replayed_planning_workers_import_the_installed_package(replay):
+    """The service's planning workers fork from a forkserver, a `python -c` started in the
+    working directory, which holds the copied source: with the image's environment they too
+    import the installed package (and its compiled kernels), not /app's copy."""
+    script = replay.venv.parent / "workers.py"
+    script.write_text("import multiprocessing as mp\n"
+                      "if __name__ == '__main__':\n"
+                      "    ctx = mp.get_context('forkserver')\n"
+                      "    ctx.set_forkserver_preload(['server.services.warm'])\n"
+                      "    with ctx.Pool(1) as pool:\n"
+                      "        print(pool.apply(eval, (\"__import__('planner').__file__\",)))\n"
+                      "        print(pool.apply(eval, (\"__import__('planner.compiled').compiled.mode()\",)))\n")
+    done = subprocess.run([str(replay.venv / "bin" / "python"), str(script)], cwd=replay.workdir,
+                          env=clean_env(replay.venv, replay.env), capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    where, kernels = done.stdout.split()
+    assert Path(where).is_relative_to(replay.venv), f"a planning worker imported {where}"
+    assert kernels == "aot"
+
+
 def test_wheel_builds_and_carries_the_data_files(replay, tmp_path):
     done = subprocess.run([str(replay.venv / "bin" / "python"), "-m", "pip", "wheel", "--no-deps", "--quiet",
                            "--wheel-dir", str(tmp_path), str(replay.workdir)],
