@@ -168,8 +168,31 @@ def _context():
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
         ctx.set_forkserver_preload(["server.services.warm"])
+        _start_forkserver()
         return ctx
     return multiprocessing.get_context("spawn")
+
+
+def _start_forkserver() -> None:
+    """Start the forkserver so that it imports this service's own packages. It is a `python
+    -c` started in the working directory, which Python puts first on its path (and Python
+    3.11's forkserver ignores the parent's path): run from a folder holding another copy of
+    the source (a Docker image's WORKDIR with the copied source), the planning processes
+    imported that copy, not the installed package and its compiled kernels. Unless the
+    working directory is where these packages come from, the forkserver starts with
+    PYTHONSAFEPATH=1 (no working directory on its path), so it finds them where this process
+    did: the installed package, an editable install's finder or PYTHONPATH."""
+    from multiprocessing import forkserver
+
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    if os.path.realpath(os.getcwd()) == os.path.realpath(root) or os.environ.get("PYTHONSAFEPATH"):
+        forkserver.ensure_running()
+        return
+    os.environ["PYTHONSAFEPATH"] = "1"  # the forkserver inherits the environment as it starts
+    try:
+        forkserver.ensure_running()
+    finally:
+        del os.environ["PYTHONSAFEPATH"]
 
 
 def _know_robots(args: tuple) -> None:

@@ -199,3 +199,39 @@ async def test_gzip_is_off_with_a_minimum_of_zero(tmp_path):
         resp = await c.post("/plan", json=quick(), headers={"accept-encoding": "gzip"})
         assert resp.status_code == 200 and "content-encoding" not in resp.headers
         assert_response_verified(json.loads(resp.content), quick())
+
+
+# ---- the planning processes import this service's own packages ------------------------
+
+
+def test_planning_processes_import_the_service_s_packages_whatever_the_working_directory(tmp_path):
+    """The forkserver the planning processes fork from is a `python -c` started in the working
+    directory, and it imports the planner to warm up: run from a folder holding another copy
+    of `planner` and `server` (a Docker image's WORKDIR with the copied source), the processes
+    must still have the packages the service itself runs, not that folder's copies."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import planner
+
+    # a working copy of the source, as a Docker image's WORKDIR holds (the forkserver's warm-up
+    # imports it there and its children inherit it; a copy that fails to import would not show)
+    decoy = tmp_path / "decoy"
+    src = Path(planner.__file__).resolve().parents[1]
+    for name in ("planner", "server"):
+        shutil.copytree(src / name, decoy / name, ignore=shutil.ignore_patterns("__pycache__", "_kernels_*"))
+    script = tmp_path / "run.py"
+    script.write_text("from server.services.planning import _context\n"
+                      "if __name__ == '__main__':\n"
+                      "    ctx = _context()\n"
+                      "    with ctx.Pool(1) as pool:\n"
+                      "        print(pool.apply(eval, (\"__import__('planner').__file__\",)))\n")
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONSAFEPATH"}
+    root = str(Path(planner.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+    done = subprocess.run([sys.executable, str(script)], cwd=decoy, env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert Path(done.stdout.split()[-1]).resolve() == Path(planner.__file__).resolve(), done.stdout
