@@ -34,6 +34,8 @@ import sys
 import types as pytypes
 from pathlib import Path
 
+import numpy as np  # the kernel modules' own import: nothing more at start-up
+
 log = logging.getLogger(__name__)
 _HERE = Path(__file__).resolve().parent
 SIGNATURES = _HERE / "kernels.json"
@@ -81,7 +83,7 @@ decorated: dict[str, _Kernel] = {}  # qualified name -> its kernel (ahead-of-tim
 
 
 def _decide() -> None:
-    global _mode, _aot, _exports
+    global _mode, _aot
     if _mode is not None:
         return
     _mode = "jit"
@@ -129,13 +131,18 @@ def _decorate(func, options):
     return kernel
 
 
+def _array_spec(spec: str) -> tuple[str, int, bool]:
+    """"float64[2]r" -> ("float64", 2, True): dtype, dimensions, read-only allowed."""
+    dtype, rest = spec.split("[")
+    return dtype, int(rest.split("]")[0]), rest.endswith("r")
+
+
 def _checker(spec: list[str]):
     """A function of the argument tuple, True when it matches spec exactly: a float64 is a
     Python or numpy float, an int64 an int (not a bool) in range or a numpy int64, a bool a
     Python or numpy bool; an array is a numpy array (not a subclass) of the dtype and number
     of dimensions, aligned, and writeable unless the spec allows read-only ("float64[2]r").
     Generated as one expression: a call costs about a microsecond."""
-    np = _np()
     env = {"ndarray": np.ndarray, "int64": np.int64, "bool_": np.bool_}
     conds = [f"len(args) == {len(spec)}"]
     for i, s in enumerate(spec):
@@ -147,20 +154,13 @@ def _checker(spec: list[str]):
         elif s == "bool":
             conds.append(f"(type({a}) is bool or type({a}) is bool_)")
         else:
-            dtype, rest = s.split("[")
+            dtype, ndim, readonly = _array_spec(s)
             env[f"d{i}"] = np.dtype(dtype)
-            ndim = int(rest.split("]")[0])
-            writeable = "" if rest.endswith("r") else f" and {a}.flags.writeable"
+            writeable = "" if readonly else f" and {a}.flags.writeable"
             conds.append(f"(type({a}) is ndarray and ({a}.dtype is d{i} or {a}.dtype == d{i}) and {a}.ndim == {ndim}"
                          f" and {a}.flags.aligned{writeable})")
     exec("def matches(args):\n    return " + " and ".join(conds) + "\n", env)
     return env["matches"]
-
-
-def _np():
-    import numpy
-
-    return numpy
 
 
 class _Kernel:
@@ -208,7 +208,7 @@ class _Kernel:
 
 
 def _describe(x) -> str:
-    if type(x).__name__ == "ndarray":
+    if isinstance(x, np.ndarray):
         return f"{x.dtype}[{x.ndim}]" + ("" if x.flags.writeable else "r")
     return type(x).__name__
 
@@ -268,8 +268,8 @@ def _numba_type(spec: str):
 
     if spec in _SCALARS:
         return {"float64": types.float64, "int64": types.int64, "bool": types.boolean}[spec]
-    dtype, rest = spec.split("[")
-    return types.Array(getattr(types, "boolean" if dtype == "bool" else dtype), int(rest[0]), "A")
+    dtype, ndim, _ = _array_spec(spec)
+    return types.Array(getattr(types, "boolean" if dtype == "bool" else dtype), ndim, "A")
 
 
 def record(into: dict[str, list[list[str]]]) -> dict[str, list[list[str]]]:
@@ -302,7 +302,7 @@ def record(into: dict[str, list[list[str]]]) -> dict[str, list[list[str]]]:
     return {k: v for k, v in sorted(into.items()) if v}
 
 
-def build(out_dir: Path | None = None) -> Path:
+def build() -> Path:
     """Compile every signature of kernels.json into the extension module for this source."""
     if mode() != "jit":
         raise RuntimeError("the build runs with the kernels just in time: OCQS_KERNELS=jit")
@@ -323,7 +323,7 @@ def build(out_dir: Path | None = None) -> Path:
                 if isinstance(obj, CPUDispatcher) and obj.__module__ == mod_name:
                     raise RuntimeError(f"{mod_name} has kernels: add it to planner.compiled.KERNEL_MODULES")
     table = json.loads(SIGNATURES.read_text())
-    out_dir = Path(out_dir or _HERE)
+    out_dir = _HERE
     name = module_name()
     cc = CC(name)
     cc.output_dir = str(out_dir)
@@ -338,8 +338,7 @@ def build(out_dir: Path | None = None) -> Path:
     for old in out_dir.glob("_kernels_*"):
         old.unlink()
     cc.compile()
-    built = next(out_dir.glob(f"{name}.*"))
-    return built
+    return next(out_dir.glob(f"{name}.*"))
 
 
 def main(argv: list[str]) -> int:
