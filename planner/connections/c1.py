@@ -487,18 +487,40 @@ def constrained(pairs: PairSet, vlim, alim) -> Timing:
     before, after = pairs.before_via(), pairs.after_via()
     cmin = _shortest(pairs, vlim, alim)
     fixed = after[:-1] + before[1:]  # (n-1, N)
-    ends = (pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:], vlim, alim)
-    S = (fixed + cmin).max(axis=1)
-    for _ in range(4 * N + 4):  # every joint has at most one gap per stretch
-        got = next_feasible_array(S[:, None] - fixed, *ends)
-        S_new = np.maximum(S, (fixed + got).max(axis=1))
-        if np.all(S_new <= S):
-            break
-        S = S_new
+    V, A = (np.array(np.broadcast_to(np.asarray(x, float), fixed.shape)) for x in (vlim, alim))
+    S = _stretch_times(fixed, cmin, pairs.p_end[:-1], pairs.v_end[:-1], pairs.p_start[1:], pairs.v_start[1:], V, A,
+                       4 * N + 4)  # every joint has at most one gap per stretch
     conn = np.maximum(S[:, None] - fixed, cmin)
     via = np.concatenate([[0.0], np.cumsum(S)])
     own = pairs.duration.sum(0) + cmin.sum(0)
     return Timing(conn, np.tile(via, (N, 1)), np.zeros(N), float(via[-1]), own)
+
+
+@njit(cache=True)
+def _stretch_times(fixed, cmin, pa, va, pb, vb, V, A, rounds):
+    """The synchronised duration S_k of every stretch k (constrained mode), all (n-1, N): from
+    the longest of fixed + cmin, raised to every joint's next feasible duration until none
+    raises it (at most ``rounds`` times). Each stretch on its own, with the operations of the
+    vectorised loop this replaces (a stretch that stopped moving stayed put there too; see
+    :func:`_constrained_total`)."""
+    K, N = fixed.shape
+    S = np.empty(K)
+    for k in range(K):
+        s = -np.inf
+        for j in range(N):
+            x = fixed[k, j] + cmin[k, j]
+            s = x if x > s or x != x else s  # numpy's max: a nan wins
+        for _ in range(rounds):
+            s_new = s
+            for j in range(N):
+                x = fixed[k, j] + next_feasible_scalar(s - fixed[k, j], pa[k, j], va[k, j], pb[k, j], vb[k, j],
+                                                       V[k, j], A[k, j], cmin[k, j])
+                s_new = x if x > s_new or x != x else s_new
+            if s_new <= s:
+                break
+            s = s_new
+        S[k] = s
+    return S
 
 
 def unconstrained(pairs: PairSet, vlim, alim) -> Timing:

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import poly
 from ..compiled import njit
 from ..errors import InfeasibleProblem
 from ..poly import position_range_scalar
@@ -109,18 +108,39 @@ def over_limits(conns: ConnectionTable, vlim, alim) -> list[tuple[int, int]]:
     than LIMIT_KEEP (a C2 connection's end correction can: 6e-9 V on a coast at V between
     states at +V and -V, found by the bounds' slow run). ``vlim``, ``alim``: (N,) or (n-1, N)."""
     n1, N, P = conns.durations.shape
-    mask = np.arange(P)[None, None, :] < conns.count[..., None]
-    kj = np.argwhere(mask)[:, :2]
-    c, d = conns.coeffs[mask], conns.durations[mask]
-    bad = np.zeros((n1, N), bool)
-    for order, L in ((1, vlim), (2, alim)):
-        if len(d) == 0:
-            break
-        lim = np.broadcast_to(np.asarray(L, float), (n1, N))[kj[:, 0], kj[:, 1]]
-        lo, hi = poly.range_of(c, 0.0, d, order)
-        over = np.maximum(np.abs(lo), np.abs(hi)) > lim * (1.0 + LIMIT_KEEP)
-        bad[kj[over, 0], kj[over, 1]] = True
+    V, A = (np.array(np.broadcast_to(np.asarray(x, float), (n1, N))) for x in (vlim, alim))
+    bad = over_limits_kernel(conns.durations, conns.coeffs, np.asarray(conns.count, np.int64), V, A, 1.0 + LIMIT_KEEP)
     return [(int(k), int(j)) for k, j in zip(*np.nonzero(bad))]
+
+
+@njit(cache=True)
+def over_limits_kernel(durs, coeffs, count, V, A, factor):
+    """:func:`over_limits` of a table's arrays, (n-1, N) bool: the decisions of
+    ``poly.range_of`` over [0, duration] of every piece with its operations (the velocity at
+    both ends and at its vertex when inside, the acceleration at both ends), a piece passing
+    its limit when the largest magnitude exceeds limit * ``factor`` (never when one is nan:
+    numpy's min and max are nan then)."""
+    K, N = count.shape
+    bad = np.zeros((K, N), np.bool_)
+    for k in range(K):
+        for j in range(N):
+            vmax, amax = V[k, j] * factor, A[k, j] * factor
+            for p in range(count[k, j]):
+                c1, c2, c3, d = coeffs[k, j, p, 1], coeffs[k, j, p, 2], coeffs[k, j, p, 3], durs[k, j, p]
+                v0 = c1 + 0.0 * (2.0 * c2 + 3.0 * 0.0 * c3)
+                v1 = c1 + d * (2.0 * c2 + 3.0 * d * c3)
+                vm = v0
+                if c3 != 0.0:
+                    ts = -c2 / (3.0 * c3)
+                    if ts > 0.0 and ts < d:
+                        vm = c1 + ts * (2.0 * c2 + 3.0 * ts * c3)
+                a0 = 2.0 * c2 + 6.0 * 0.0 * c3
+                a1 = 2.0 * c2 + 6.0 * d * c3
+                v_nan = np.isnan(v0) or np.isnan(v1) or np.isnan(vm)
+                a_nan = np.isnan(a0) or np.isnan(a1)
+                if (not v_nan and max(abs(v0), abs(v1), abs(vm)) > vmax) or (not a_nan and max(abs(a0), abs(a1)) > amax):
+                    bad[k, j] = True
+    return bad
 
 
 @njit(cache=True)

@@ -204,6 +204,139 @@ def _bounds_below(states, k, j, prev, nxt, V, A, factor, constrained, o_prev, o_
     return out
 
 
+@njit(cache=True, inline="always")
+def _c1_conn(states, k, j, a, b, V, A):
+    # the shortest acceleration-limited connection from option a of pair k to option b of pair k + 1
+    return min_time_scalar(states[3, k, j, a], states[4, k, j, a], states[0, k + 1, j, b], states[1, k + 1, j, b], V, A)
+
+
+@njit(cache=True, inline="always")
+def _c1_stretch(states, k, j, a, b, V, A):
+    # select_pairs' stretch: a.after + conn(a, b) + b.before
+    return states[7, k, j, a] + _c1_conn(states, k, j, a, b, V, A) + states[6, k + 1, j, b]
+
+
+@njit(cache=True, inline="always")
+def _c1_synced(states, k, j, a, b, others, V, A):
+    # select_pairs' synced (exact) with the acceleration-limited connections (_c1_duration)
+    fixed = states[7, k, j, a] + states[6, k + 1, j, b]
+    t = _c1_conn(states, k, j, a, b, V, A)
+    if t == np.inf:
+        return np.inf
+    own = fixed + t
+    want = (others if others > own else own) - fixed
+    if want > t * (1 + 1e-12):
+        got = c1_next_feasible(want, states[3, k, j, a], states[4, k, j, a], states[0, k + 1, j, b],
+                               states[1, k + 1, j, b], V, A, t)
+        want = got if np.isfinite(got) else np.inf
+    own = fixed + want
+    return others if others > own else own
+
+
+@njit(cache=True, inline="always")
+def _c1_cost(states, k, j, prev, c, nxt, o_prev, o_next, V, A, constrained):
+    # select_pairs' cost of option c of pair k of joint j (prev, nxt: -1 where there is none)
+    total = 0.0
+    if not constrained:
+        if prev >= 0:
+            total += _c1_stretch(states, k - 1, j, prev, c, V, A)
+        if nxt >= 0:
+            total += _c1_stretch(states, k, j, c, nxt, V, A)
+        return total
+    if prev >= 0:
+        total += _c1_synced(states, k - 1, j, prev, c, o_prev, V, A)
+    if nxt >= 0:
+        total += _c1_synced(states, k, j, c, nxt, o_next, V, A)
+    return total
+
+
+@njit(cache=True, inline="always")
+def _row_others_max(st, r, j):
+    # _others_max(st[r], j): Python's max, the first of the largest (0 for a single joint)
+    m = 0.0
+    first = True
+    for i in range(st.shape[1]):
+        if i == j:
+            continue
+        x = st[r, i]
+        if first:
+            m = x
+            first = False
+        elif x > m:
+            m = x
+    return m
+
+
+@njit(cache=True)
+def _select_c1(states, V, A, constrained, max_sweeps):
+    """:func:`select_pairs`' sweeps with the acceleration-limited connections
+    (:data:`C1_CONNECTIONS`) in one kernel: the same judgements, in the same order, with the
+    same operations (the candidates in the order of the heap's (bound, index), which for
+    distinct indices is a scan for the least); returns the option chosen for every (pair,
+    joint), (n, N)."""
+    n, N, S = states.shape[1], states.shape[2], states.shape[3]
+    cur = np.zeros((n, N), np.int64)
+    st = np.zeros((max(n - 1, 1), N))
+    for k in range(n - 1):
+        for j in range(N):
+            st[k, j] = _c1_stretch(states, k, j, cur[k, j], cur[k + 1, j], V[j], A[j])
+    tick = 1
+    changed = np.ones(n + 2, np.int64)
+    judged = np.zeros((n, N), np.int64)
+    active = np.zeros(S, np.bool_)
+    for _ in range(max_sweeps):
+        gained = False
+        for k in range(n):
+            for j in range(N):
+                last = max(changed[k], changed[k + 1], changed[k + 2])
+                if judged[k, j] > last:
+                    continue
+                tick += 1
+                judged[k, j] = tick
+                Vj, Aj = V[j], A[j]
+                prev = cur[k - 1, j] if k > 0 else -1
+                nxt = cur[k + 1, j] if k < n - 1 else -1
+                o_prev = _row_others_max(st, k - 1, j) if prev >= 0 else 0.0
+                o_next = _row_others_max(st, k, j) if nxt >= 0 else 0.0
+                if constrained and prev < 0 and nxt < 0:
+                    continue
+                mine = cur[k, j]
+                base = _c1_cost(states, k, j, prev, mine, nxt, o_prev, o_next, Vj, Aj, constrained)
+                floor = base - 1e-9 * (1 + base) if np.isfinite(base) else np.inf
+                if constrained and o_prev + o_next >= floor:
+                    continue
+                below = _bounds_below(states, k, j, prev if prev >= 0 else 0, nxt if nxt >= 0 else 0, Vj, Aj, 1.0,
+                                      constrained, o_prev, o_next)
+                for i in range(S):
+                    active[i] = i != mine and below[i] < floor
+                best, best_v = -1, 0.0
+                while True:
+                    m = -1
+                    for i in range(S):
+                        if active[i] and (m < 0 or below[i] < below[m]):
+                            m = i
+                    if m < 0:
+                        break
+                    active[m] = False
+                    if best >= 0 and below[m] > best_v:
+                        break
+                    v = _c1_cost(states, k, j, prev, m, nxt, o_prev, o_next, Vj, Aj, constrained)
+                    if v != np.inf and v < floor and (best < 0 or v < best_v or (v == best_v and m < best)):
+                        best, best_v = m, v
+                if best >= 0:
+                    cur[k, j] = best
+                    if prev >= 0:
+                        st[k - 1, j] = _c1_stretch(states, k - 1, j, prev, best, Vj, Aj)
+                    if nxt >= 0:
+                        st[k, j] = _c1_stretch(states, k, j, best, nxt, Vj, Aj)
+                    tick += 1
+                    changed[k + 1] = tick
+                    gained = True
+        if not gained:
+            break
+    return cur
+
+
 def _others_max(row: list[float], j: int) -> float:
     """The largest entry of ``row`` but its j-th (0 for a single joint)."""
     return max(row[:j] + row[j + 1:], default=0.0)
@@ -223,6 +356,8 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
     n, N = start.dA.shape
     sets = [start] + list(candidates) + list(extra)
     states = np.ascontiguousarray(np.stack([_states(s) for s in sets], axis=-1))  # (8, n, N, S)
+    if connections is C1_CONNECTIONS:  # the same sweeps in one kernel (_select_c1)
+        return _chosen(sets, _select_c1(states, np.array(vlim), np.array(alim), constrained, MAX_SWEEPS))
     rows = [tuple(x.tolist()) for x in np.moveaxis(states, -1, 0)]
     opts = [[[_Pair(r, k, j, i) for i, r in enumerate(rows)] for j in range(N)] for k in range(n)]
     cur = [[opts[k][j][0] for j in range(N)] for k in range(n)]
@@ -350,8 +485,13 @@ def select_pairs(start: PairSet, candidates: list[PairSet], vlim, alim, jlim, mo
                     gained = True
         if not gained:
             break
-    src = np.array([[cur[k][j].src for j in range(N)] for k in range(n)])
+    return _chosen(sets, np.array([[cur[k][j].src for j in range(N)] for k in range(n)]))
+
+
+def _chosen(sets: list[PairSet], src: np.ndarray) -> PairSet:
+    """A new PairSet taking every (pair, joint) from the set ``src`` (n, N) names."""
     out = sets[0]
+    n, N = src.shape
     for i in np.unique(src[src > 0]).tolist():  # (a set no pair was taken from changes nothing)
         out = out.select(src == i, sets[i])
     return out.select(np.zeros((n, N), bool), out) if out is sets[0] else out  # a new PairSet either way
