@@ -24,7 +24,7 @@ from .middleware import BodySizeLimit, ErrorGuard, RequireApiKey
 from .routers import health, page, plan, plans, robots
 from .services.auth import ApiKeys, exposure_problems
 from .services.follow import StoreFollower
-from .services.planning import PlanningPool, warm_up
+from .services.planning import GZIP_LEVEL, PlanningPool, warm_up
 from .services.robots import open_registry
 from .services.store import StoreConfigError, open_store
 from .services.viewer import plan_the_example, start_viewer
@@ -92,16 +92,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=page.STATIC), name="static")
     # Added innermost first: ErrorGuard wraps everything, CORS headers go on 401s and 413s too,
-    # and no body is read before the key is checked. gzip for a client that accepts it, at level
-    # 1: a plan's JSON (1.4 MB for the report's case at 100 Hz) shrinks 3.1 x in 13 ms, where
-    # level 9 takes 7 x longer for 8 % less (Starlette compresses a large body in a thread).
+    # and no body is read before the key is checked. gzip for a client that accepts it, at
+    # GZIP_LEVEL (server.services.planning; Starlette compresses a large body in a thread); POST
+    # /plan's body comes gzipped from its planning worker already.
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_request_bytes)
     app.add_middleware(RequireApiKey, keys=ApiKeys(settings.api_keys))
     if settings.cors_origins:
         app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins, allow_methods=["GET", "POST"],
                            allow_headers=["*"], expose_headers=["X-Plan-Id"])
     if settings.gzip_min_bytes > 0:
-        app.add_middleware(GZipMiddleware, minimum_size=settings.gzip_min_bytes, compresslevel=1)
+        app.add_middleware(GZipMiddleware, minimum_size=settings.gzip_min_bytes, compresslevel=GZIP_LEVEL)
     app.add_middleware(ErrorGuard)
     app.openapi = lambda: _openapi_with_the_example(app)
     return app

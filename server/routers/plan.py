@@ -13,7 +13,7 @@ from planner.wire.request import UrdfRobotModel
 
 from ..deps import PoolDep, SettingsDep, StoreDep, ViewerDep
 from ..schemas import ErrorMessage, PlanResult, ValidationErrors
-from ..services.planning import compute_plan
+from ..services.planning import answer_plan
 
 router = APIRouter(tags=["planning"])
 
@@ -47,12 +47,21 @@ async def post_plan(req: Annotated[PlanRequest, Body(openapi_examples=_EXAMPLES)
     """Plan, verify and return the trajectory. The response is the contract's `PlanResponse`
     plus the `id` under which the plan is kept (also in the `X-Plan-Id` header)."""
     plan_id = uuid.uuid4().hex
-    stored = await pool.run(compute_plan, req, plan_id, settings.max_samples, gone=request.is_disconnected)
+    # gzip (for a client that accepts it, Starlette's rule) in the planning worker, beside the
+    # JSON: the main process serves every request and would otherwise compress every body
+    accepts = "gzip" in request.headers.get("Accept-Encoding", "")
+    answer = await pool.run(answer_plan, req, plan_id, settings.max_samples,
+                            settings.gzip_min_bytes if accepts else 0, gone=request.is_disconnected)
+    stored = answer.stored
     await asyncio.to_thread(store.put, stored)  # a slow store (SQLite, Redis) never holds the event loop
     if isinstance(req.robot, UrdfRobotModel):  # its plan's page can show it after a restart too
         await asyncio.to_thread(request.app.state.robots.remember, req.robot_info, req.robot.model_dump())
     if viewer is not None and req.robot is not None:  # at once; the viewer thread reads it within a frame
         viewer.submit(stored.body, req, plan_id, req.robot_key)
-    # The JSON was made in the planning thread; return it as it is.
-    return Response(stored.body, media_type="application/json",
-                    headers={"X-Plan-Id": plan_id, "Location": f"/plans/{plan_id}"})
+    # The JSON (and its gzip) was made in the planning worker; return it as it is. A body with
+    # its Content-Encoding set passes the GZipMiddleware untouched (which adds Vary to the others).
+    headers = {"X-Plan-Id": plan_id, "Location": f"/plans/{plan_id}"}
+    if answer.gzip is not None:
+        headers |= {"Content-Encoding": "gzip", "Vary": "Accept-Encoding"}
+    return Response(stored.body if answer.gzip is None else answer.gzip, media_type="application/json",
+                    headers=headers)

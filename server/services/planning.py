@@ -21,8 +21,9 @@ The workers are of one of two kinds (``OCQS_PLANNING_POOL``):
   the kernel's OOM killer) is a 503 for its request and is replaced the same way. The
   request goes to the child pickled, with the robot validation resolved (a registered or
   URDF robot is made known to the child under its key); the child returns what the thread
-  path returns (:func:`compute_plan`'s ``StoredPlan``), errors included, and the plan is
-  stored by the main process.
+  path returns (:func:`answer_plan`'s ``Answer``: the plan's JSON, and its gzip for a client
+  that accepts it, so that the main process compresses nothing), errors included, and the
+  plan is stored by the main process.
 - ``threads`` (:class:`_Threads`): daemon threads of the main process. Python cannot stop a
   thread, so a plan past its budget runs on in its thread, and the thread is not handed to
   another request until it ends.
@@ -43,8 +44,10 @@ import signal
 import threading
 import time
 import traceback
+import zlib
 from collections.abc import Awaitable, Callable
 from concurrent.futures import Future
+from dataclasses import dataclass
 from typing import Literal, TypeVar
 
 from planner.plan import plan
@@ -487,6 +490,36 @@ class PlanningPool:
         self._workers.shutdown()
 
 
+# The level of every gzipped response (server.main's GZipMiddleware and the planning workers'):
+# a plan's JSON (1.3 MB for the report's case at 100 Hz) shrinks 3.2 x in 6.5 ms, where level 9
+# takes 7 x longer for 8 % less.
+GZIP_LEVEL = 1
+
+
+def gzipped(body: bytes) -> bytes:
+    """``body`` gzipped as Starlette's GZipMiddleware writes a whole body (the same bytes)."""
+    z = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 16 + zlib.MAX_WBITS)
+    return z.compress(body) + z.flush()
+
+
+@dataclass(frozen=True)
+class Answer:
+    """A plan as ``POST /plan`` answers it: the kept plan, and its body gzipped when the
+    client accepts gzip and the body reaches the minimum size (None otherwise)."""
+
+    stored: StoredPlan
+    gzip: bytes | None
+
+
+def answer_plan(req: PlanRequest, plan_id: str, max_samples: int, gzip_min_bytes: int) -> Answer:
+    """:func:`compute_plan`, and its body gzipped in the same worker when it has at least
+    ``gzip_min_bytes`` (0: never). In a planning process the compression then runs on the
+    process's core, not in the main process, which serves every request."""
+    stored = compute_plan(req, plan_id, max_samples)
+    big = 0 < gzip_min_bytes <= len(stored.body)
+    return Answer(stored, gzipped(stored.body) if big else None)
+
+
 def compute_plan(req: PlanRequest, plan_id: str, max_samples: int) -> StoredPlan:
     """Plan, verify and serialise one request (runs in a planning worker).
 
@@ -508,4 +541,5 @@ def _robot_of(req: PlanRequest) -> str | None:
     return req.robot if isinstance(req.robot, str) or req.robot is None else req.robot_key
 
 
-__all__ = ["ClientGone", "PlanningPool", "PlanningTimeout", "ServerBusy", "WorkerLost", "compute_plan", "warm_up"]
+__all__ = ["GZIP_LEVEL", "Answer", "ClientGone", "PlanningPool", "PlanningTimeout", "ServerBusy", "WorkerLost",
+           "answer_plan", "compute_plan", "gzipped", "warm_up"]

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from planner.robots import get_robot
-from planner.wire import PUMA_EXAMPLE
+from planner.wire import PUMA_EXAMPLE, PlanRequest
 from tests.helpers.browser import app_with_client, wait_for_health
 from tests.helpers.responses import assert_response_verified
 from tests.helpers.urdf import THREE_JOINT_LIMITS, THREE_JOINT_URDF, three_joint_request
@@ -172,9 +172,10 @@ async def test_a_plan_is_gzipped_when_the_client_asks_and_not_otherwise(tmp_path
         zipped = await c.post("/plan", json=PUMA_EXAMPLE, headers={"accept-encoding": "gzip"})
         assert zipped.status_code == 200
         assert zipped.headers["content-encoding"] == "gzip"
-        assert "accept-encoding" in zipped.headers["vary"].lower()
+        assert zipped.headers["vary"].lower() == "accept-encoding"  # once: the middleware left it alone
         raw = await c.post("/plan", json=PUMA_EXAMPLE, headers={"accept-encoding": "identity"})
         assert raw.status_code == 200 and "content-encoding" not in raw.headers
+        assert raw.headers["vary"].lower() == "accept-encoding"
         assert int(zipped.headers["content-length"]) < len(raw.content) / 2
         for resp in (zipped, raw):  # the pieces complete in both: the verifier passes on them
             assert_response_verified(resp.json(), PUMA_EXAMPLE)
@@ -183,6 +184,29 @@ async def test_a_plan_is_gzipped_when_the_client_asks_and_not_otherwise(tmp_path
         assert kept.headers["content-encoding"] == "gzip" and kept.content == zipped.content
         small = await c.get("/health", headers={"accept-encoding": "gzip"})
         assert "content-encoding" not in small.headers  # under the minimum size: as it is
+
+
+def test_a_planning_worker_gzips_the_body_as_the_middleware_would_and_only_past_the_minimum():
+    """POST /plan's gzip is made in its planning worker (answer_plan), beside the JSON: the
+    same bytes as Starlette's GZipMiddleware (GET /plans/{id} is gzipped there, and the test
+    above compares both), and none below the minimum or with a minimum of 0."""
+    import gzip
+    import zlib
+
+    from server.services.planning import GZIP_LEVEL, answer_plan, gzipped
+
+    req = PlanRequest.model_validate(puma(sample_rate=20))
+    ans = answer_plan(req, "a" * 32, 200_000, 1024)
+    body = ans.stored.body
+    assert len(body) > 1024 and ans.gzip is not None and len(ans.gzip) < len(body) / 2
+    assert gzip.decompress(ans.gzip) == body
+    z = zlib.compressobj(GZIP_LEVEL, zlib.DEFLATED, 16 + zlib.MAX_WBITS)  # Starlette's GZipResponder
+    assert ans.gzip == gzipped(body) == z.compress(body) + z.flush()
+    assert answer_plan(req, "a" * 32, 200_000, 0).gzip is None
+    # (a body's length varies by a few bytes with its compute_ms)
+    assert answer_plan(req, "a" * 32, 200_000, 2 * len(body)).gzip is None
+    assert answer_plan(req, "a" * 32, 200_000, len(body) // 2).gzip is not None
+    assert_response_verified(json.loads(body), puma(sample_rate=20))
 
 
 @pytest.mark.anyio
