@@ -53,6 +53,7 @@ KERNEL_MODULES = (
     "planner.ocqs.search",
     "planner.ocqs.selection",
     "planner.checks.bounds",
+    "planner.dynamics.retiming",
 )
 
 _SCALARS = {"float64", "int64", "bool"}

@@ -23,7 +23,7 @@ from pydantic.dataclasses import dataclass as pydantic_dataclass
 
 from . import refine as refinement
 from .checks.bounds import synchronised_lower_bound, va_lower_bound, va_lower_bound_moving, vaj_lower_bound
-from .checks.verify import Verification, verify
+from .checks.verify import JUMP_RTOL, LIMIT_RTOL, Verification, verify
 from .connections import Order, c1, c2
 from .connections.table import ConnectionTable, Timing
 from .dynamics.scaling import DynamicsReport, torque_scaling
@@ -438,6 +438,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
                            lower_bound=lb, started=t_start)
 
     built.traj.via_times = built.traj.via_times[:, index]  # repeated via-points share an instant
+    unscaled = built.unscaled
     traj, refined = built.traj, None
     if problem.refine:
         traj, refined = refined_from(built)
@@ -449,6 +450,13 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
         if lowered is not built:
             built = lowered
             built.traj.via_times = built.traj.via_times[:, index]
+            traj, refined = (built.traj, None) if not problem.refine else refined_from(built)
+    # The retiming of the kept plan's path and of the unscaled plan's (method "joint", C1):
+    # kept when faster and verified, under the same rule for the refinement.
+    if lowering and problem.continuity == "C1" and (refined is None or refined.kept != "refined"):
+        retimed = _retimed_candidates(problem, index, built, unscaled)
+        if retimed is not built:
+            built = retimed
             traj, refined = (built.traj, None) if not problem.refine else refined_from(built)
     pairs, stats, timing, dyn_report = built.pairs, built.stats, built.timing, built.dynamics
     intervals, assumed, notes = built.intervals, built.assumed, built.notes
@@ -473,6 +481,7 @@ class _Built:
     assumed: float
     notes: list[str]
     verified: bool = False  # ``traj`` passed the verifier already (in the dynamic scaling's choice)
+    unscaled: Trajectory | None = None  # with the dynamics: the plan before its dynamic scaling
 
 
 def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: list[str],
@@ -556,6 +565,7 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
             p, tm, cs = compensate(cont.connections, f, p, problem.mode)
             return p, tm, cs, _assemble(p, tm, cs, problem.joint_names)
 
+        unscaled = _assemble(pairs, timing, conns, problem.joint_names)
         passed = []  # the plans the verifier passed
 
         def valid(traj):
@@ -569,9 +579,9 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
             (fitter.vlim, fitter.alim, fitter.jlim), problem.dynamics_method, valid, others=not lowered)
         verified = any(t is traj for t in passed)
     else:
-        traj = _assemble(pairs, timing, conns, problem.joint_names)
+        traj = unscaled = _assemble(pairs, timing, conns, problem.joint_names)
         verified = False
-    return _Built(pairs, stats, timing, conns, traj, dyn_report, intervals, assumed, notes, verified)
+    return _Built(pairs, stats, timing, conns, traj, dyn_report, intervals, assumed, notes, verified, unscaled)
 
 
 # Method "joint": the construction again under lowered acceleration (and jerk) limits of the
@@ -622,6 +632,36 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
     best.dynamics.global_scale, best.dynamics.global_time = rep.global_scale, rep.global_time
     best.dynamics.joint_scales = rep.joint_scales
     return best
+
+
+def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajectory | None) -> _Built:
+    """``built`` or, when faster and verified, the retiming of its path or of the unscaled
+    plan's (planner.dynamics.retiming; C1 only: the retimed acceleration jumps at its grid
+    points). The report names both (``candidates``: "retimed", "retimed unscaled")."""
+    from .dynamics import retiming
+
+    dyn = problem_dynamics(problem)
+    rep = replace(built.dynamics, candidates=dict(built.dynamics.candidates))
+    best, best_time, margin, name = None, built.traj.total_time, None, None
+    paths = [("retimed", built.traj)]
+    if unscaled is not None:
+        paths.append(("retimed unscaled", replace(unscaled, via_times=np.asarray(unscaled.via_times)[:, index])))
+    for label, path in paths:
+        found = retiming.retimed(path, problem, dyn, lambda t: verify(t, problem).ok, (LIMIT_RTOL, JUMP_RTOL))
+        if found is None:
+            continue
+        rep.candidates[label] = found[0].total_time
+        if found[0].total_time < best_time:
+            best, best_time, margin, name = found[0], found[0].total_time, found[1], label
+    if best is None:
+        built.dynamics = rep
+        return built
+    from .dynamics.scaling import _ratios
+
+    _, tau = dyn.profile(best, problem.torque_rate)
+    rep.kept, rep.final_time, rep.retiming_margin = name, best.total_time, margin
+    rep.max_ratio = _ratios(tau, problem.limits.torque)
+    return replace(built, traj=best, dynamics=rep, verified=True)
 
 
 def _valid(traj: Trajectory, index, problem: Problem) -> bool:

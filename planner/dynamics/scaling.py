@@ -78,7 +78,9 @@ class DynamicsReport:
     method: str = Field("report", description="the method asked for: 'joint' (the default) or 'report' (III.7 "
                                               "as printed)")
     kept: str = Field("report", description="whose plan was kept: 'joint', 'report' or 'global' (method 'joint' "
-                                            "builds all three and keeps the fastest whose torque holds); the "
+                                            "builds all three and keeps the fastest whose torque holds), "
+                                            "'retimed' or 'retimed unscaled' (method 'joint', C1: a time-optimal "
+                                            "retiming of the kept plan's path or of the unscaled plan's); the "
                                             "method's name when the torque held without scaling")
     candidates: dict[str, float] = Field(default_factory=dict, description="total time of every plan built (s)")
     joint_scales: list[float] = Field(default_factory=list, description="per joint, the factor K* a global time "
@@ -86,6 +88,9 @@ class DynamicsReport:
     lowered_acceleration: list[float] | None = Field(None, description="method 'joint': per joint, the factor of "
                                                      "its acceleration limit the kept plan was constructed under "
                                                      "(jerk: that factor to the power 1.5); none: the joints' own")
+    retiming_margin: float | None = Field(None, description="method 'joint', C1: the kept plan is a retiming of a plan's "
+                                          "path (kept 'retimed' or 'retimed unscaled'), planned within the limits times "
+                                          "(1 - this margin); none: not retimed")
 
 
 def scale_pairs(pairs: PairSet, factors: np.ndarray) -> PairSet:

@@ -72,7 +72,8 @@ def test_report_method_keeps_its_figures(limit):
 def test_joint_method_is_verified_and_faster_than_the_reports(limit):
     p = puma(joint1(limit))  # verified with the torque at 1 kHz
     d = p.dynamics
-    assert d.method == "joint" and d.kept == "joint"
+    # the per-joint rounds' plan, or (where the torque binds hard) the retiming of a path
+    assert d.method == "joint" and d.kept in ("joint", "retimed", "retimed unscaled")
     assert p.total_time <= d.candidates["report"] and p.total_time < REPORT_TIMES[limit] - 1e-3
     assert p.total_time == min(d.candidates.values())
 
@@ -103,7 +104,10 @@ def test_lowered_constructions_past_their_sample_count_are_not_built_and_the_not
     monkeypatch.setattr(sys.modules["planner.plan"], "LOWERED_MAX_SAMPLES", 1000)
     p = puma(joint1(2.0))
     assert p.dynamics.lowered_acceleration is None and "lowered 2" not in p.dynamics.candidates
-    assert p.total_time == pytest.approx(16.688, abs=5e-4)  # the per-joint rounds' plan alone
+    # the per-joint rounds' plan alone, or the retiming of its path or of the unscaled plan's
+    assert min(t for k, t in p.dynamics.candidates.items() if not k.startswith("retimed")) == pytest.approx(
+        16.688, abs=5e-4)
+    assert p.total_time == min(p.dynamics.candidates.values())
     assert any("no construction under lowered limits" in n and "13,418 torque samples" in n for n in p.notes), p.notes
 
 
