@@ -10,8 +10,10 @@ Rows per case:
   with ``refine=False`` and the default ``dynamics_method="joint"`` (III.7 per joint,
   planner.dynamics.scaling, with its constructions under lowered limits): total time, the
   planner's verifier (torque at 1 kHz), joint 1's largest |tau| / limit, ``plan()`` time
-  (minimum of the repeats), whose plan the method kept (``report.dynamics.kept``) and the
-  factor of joint 1's acceleration limit it was constructed under, when lowered;
+  (minimum of the repeats), whose plan the method kept (``report.dynamics.kept``: "retimed"
+  when the time-optimal retiming of the kept plan's path won, with its margin) and the
+  factor of joint 1's acceleration limit it (or the retimed path) was constructed under, when
+  lowered;
 - OCQS, report's III.7: the same with ``dynamics_method="report"`` (section III.7 as
   printed);
 - OCQS + refine: the default with ``refine=True`` (constrained mode: the torque inside the
@@ -178,8 +180,12 @@ def main():
         best = BEST_KNOWN.get(t1)
         print(f"-- {label}" + (f": best known {best:.3f} s" if best else ""))
         low = base.dynamics.lowered_acceleration
-        row("OCQS (III.7 per joint)", base, ms0, f"kept: {base.dynamics.kept}"
-            + (f", under joint 1's acceleration x {low[0]:.3f}" if low is not None else ""))
+        d = base.dynamics
+        retimed = d.retiming_margin is not None
+        row("OCQS (III.7 per joint)", base, ms0, f"kept: {d.kept}"
+            + (f" (margin {d.retiming_margin:g})" if retimed else "")
+            + (f", {'its path constructed' if retimed else 'constructed'} under joint 1's acceleration x {low[0]:.3f}"
+               if low is not None else ""))
         row("OCQS (report's III.7)", rep, ms3)
         r = ref.refine
         row("OCQS + refine", ref, ms1, f"{r.kept}, {r.iterations}, {r.torque_rounds}"

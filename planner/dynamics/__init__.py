@@ -5,6 +5,8 @@
 - :mod:`~planner.dynamics.scaling`: the local dynamic scaling of pairs and connections
   (III.7.1, III.7.2), the report's and the per-joint method (``METHODS``), and its report
   type ``DynamicsReport``;
+- :mod:`~planner.dynamics.retiming`: a time-optimal retiming of a C1 plan's path under every limit with the
+  torque (method "joint"'s candidates "retimed" and "retimed unscaled");
 - :mod:`~planner.dynamics.symbolic`: the RNEA as a CasADi expression, for the refinement.
 
 Robot models are loaded by :mod:`planner.robots`.

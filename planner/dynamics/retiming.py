@@ -24,7 +24,7 @@ The constraint with the tangent is linear and implies the true one for every x. 
 sqrt(x) <= (x + xh) / (2 sqrt(xh)) (the concave root below its tangent), so the damping's
 torque is bounded by a linear term too. The tangent points xh start at 1 (the plan's own
 timing, whose jerk keeps its limit) and are the last pass's x afterwards: every pass is
-feasible, each next one at least as tight where it matters.
+feasible under the true limits, and the passes stop when the duration stops falling.
 
 The retimed trajectory is written back as cubic pieces on the grid's instants: on each
 interval the cubic Hermite interpolant of the exact composition q(s(t)) (its positions and
