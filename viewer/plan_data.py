@@ -155,6 +155,11 @@ class ViewerPlan:
             f"| max \\|x\\|/limit | {ratios} |",
             f"| computed in | {rep['compute_ms']:.0f} ms |",
         ]
+        dyn = rep.get("dynamics") or {}  # absent or null without the dynamics
+        if dyn.get("kept"):
+            margin = dyn.get("retiming_margin")
+            lines.append(f"| III.7 kept | {escape_markdown(str(dyn['kept']))}"
+                         + (f" (limits x {1 - margin:g} between its grid points)" if margin is not None else "") + " |")
         for v in checks.get("violations", [])[:5]:  # they name joints: escaped
             lines.append(f"\n- violation: {escape_markdown(v)}")
         if self.limits.inferred:

@@ -297,3 +297,16 @@ def test_summary_says_refined_with_the_seconds_saved(puma_response):
     older = json.loads(json.dumps(puma_response))
     del older["report"]["refine"]
     assert "refined" not in load_plan(older).summary_markdown()
+
+
+def test_summary_says_which_plan_iii7_kept_and_a_retimings_margin():
+    body = dict(PUMA_EXAMPLE, sample_rate=20)
+    body["limits"] = dict(PUMA_EXAMPLE["limits"], torque=[1.0, 186.4, 89.4, 24.2, 20.1, 21.3])
+    response = plan_request(PlanRequest.model_validate(body)).model_dump(mode="json")
+    dyn = response["report"]["dynamics"]
+    assert response["report"]["checks"]["ok"] and dyn["kept"] == "retimed"
+    md = load_plan(response, body).summary_markdown()
+    assert f"| III.7 kept | retimed (limits x {1 - dyn['retiming_margin']:g} between its grid points) |" in md
+    body["limits"]["torque"][0] = 97.6  # Table 2: the torque holds, nothing is slowed
+    response = plan_request(PlanRequest.model_validate(body)).model_dump(mode="json")
+    assert "between its grid points" not in load_plan(response, body).summary_markdown()
