@@ -1,12 +1,16 @@
 """Random torque-binding problems on the PUMA 600 and the UR5: the per-joint III.7 (the
-default ``dynamics_method``, with its constructions under lowered limits) is verified with
-its torque at 1 kHz and never slower than the report's III.7 on the same problem. A few
+default ``dynamics_method``, with its constructions under lowered limits and, in C1, the
+retiming of its paths) is verified with its torque at 1 kHz, never slower than the report's
+III.7 on the same problem, and a retimed plan is faster than the plan without the retiming. A few
 examples in the default run; thousands with ``--runslow``.
 
 Joint 1 of both arms turns about the vertical: no gravity, so its limit can be set anywhere
 below the unscaled plan's peak and some time scaling always holds it. A second joint is
 tightened too in some examples, never below 1.2 x the gravity torque of the unscaled path.
 """
+
+import sys
+from unittest.mock import patch
 
 import numpy as np
 import pytest
@@ -101,6 +105,14 @@ def check(case, assume=assume):
     assert d.iterations > 0 or d.lowered_acceleration is not None or fast.total_time == free.total_time
     assert fast.total_time <= report.total_time
     assert max(fast.verification.max_ratio.torque) <= 1.0 + 1e-6
+    if continuity == "C1" and d.kept.startswith("retimed"):  # never slower than without the retiming
+        assert all(k == "retimed" for kinds in fast.trajectory.kinds for k in kinds)
+        with patch.object(sys.modules["planner.plan"], "_retimed_candidates", lambda problem, index, built, unscaled: built):
+            without = plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
+        assert "retimed" not in without.dynamics.candidates
+        assert fast.total_time < without.total_time and d.candidates["retimed"] >= fast.total_time
+    elif continuity == "C2":
+        assert "retimed" not in d.candidates
 
 
 @pytest.mark.parametrize("robot", sorted(ARMS))
