@@ -111,6 +111,7 @@ def check(case, assume=assume):
             without = plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
         assert "retimed" not in without.dynamics.candidates
         assert fast.total_time < without.total_time and d.candidates["retimed"] >= fast.total_time
+        assert fast.total_time >= fast.lower_bound  # the kinematic bounds hold for a retimed plan too
     elif continuity == "C2":
         assert "retimed" not in d.candidates
 

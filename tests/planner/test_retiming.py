@@ -109,6 +109,7 @@ def test_where_the_torque_binds_the_retimed_path_beats_toppra_and_every_other_ca
     assert d.kept in ("retimed", "retimed unscaled") and d.retiming_margin is not None
     assert p.total_time == min(d.candidates.values())
     assert p.total_time < TOPPRA_TIMES[limit]  # 14.204 and 17.780 s
+    assert p.total_time >= p.lower_bound and p.total_time >= p.lower_bound_synchronised  # the bounds hold for it too
     assert max(p.verification.max_ratio.torque) <= 1.0
     assert all(k == "retimed" for kinds in p.trajectory.kinds for k in kinds)
     # the via-points at the retimed instants, in constrained mode shared
