@@ -29,6 +29,12 @@ class InfeasibleProblem(PlannerError):
         self.via_point = via_point
 
 
+class UnholdablePose(InfeasibleProblem):
+    """A via-point pose the arm takes whose gravity torque alone reaches a joint's limit: no
+    timing can hold it (``joint`` and ``via_point`` name it). Not a fault of a moving start or
+    end state, even at the first or the last via-point."""
+
+
 class InternalError(PlannerError):
     """An exception escaped the planner: a bug (please report it with the request). The
     service answers it as a 422 with this message, never a 500; the original exception is

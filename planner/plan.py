@@ -27,7 +27,7 @@ from .checks.verify import JUMP_RTOL, LIMIT_RTOL, Verification, verify
 from .connections import Order, c1, c2
 from .connections.table import ConnectionTable, Timing
 from .dynamics.scaling import DynamicsReport, torque_scaling
-from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError
+from .errors import InfeasibleProblem, InternalError, InvalidProblem, PlannerError, UnholdablePose
 from .ocqs.compensation import compensate
 from .ocqs.layout import ClampedSpline, knot_positions, knot_times
 from .ocqs.pairs import PairSet
@@ -304,7 +304,7 @@ def plan(problem: Problem) -> Plan:
         # a moving boundary state with no connection to the rest (it cannot brake, or keep
         # its velocity limit, or stay within the bounds): the state is what is refused
         last = len(_merge_repeated(problem.via_points)[0]) - 2
-        if problem.moving_ends and exc.via_point in (0, last):
+        if problem.moving_ends and exc.via_point in (0, last) and not isinstance(exc, UnholdablePose):
             end = "start" if exc.via_point == 0 and np.any(problem.start_velocity) | np.any(
                 problem.start_acceleration) else "end"
             raise InvalidProblem(f"no plan leaves this state within the limits: {exc}", field=f"{end}_state") from None
@@ -551,7 +551,12 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
         from .dynamics.torque import check_boundary_torque, check_holdable
 
         dyn = problem_dynamics(problem)
-        check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names)
+        # the via-point poses the arm takes: every one in constrained mode; in unconstrained
+        # mode the first and the last only (its joints pass their other via values at their
+        # own instants, and the torque check at every sample judges the poses it does take)
+        n_via = len(problem.via_points)
+        check_holdable(dyn.model, dyn.data, problem.via_points, lim.torque, problem.joint_names,
+                       rows=None if problem.mode == "constrained" else sorted({0, n_via - 1}))
         for which, v, a, row in (("start", problem.start_velocity, problem.start_acceleration, 0),
                                  ("end", problem.end_velocity, problem.end_acceleration, -1)):
             if np.any(v) or np.any(a):  # a moving boundary state: its own torque is the caller's

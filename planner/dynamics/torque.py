@@ -29,7 +29,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from ..errors import InfeasibleProblem, InvalidProblem
+from ..errors import InfeasibleProblem, InvalidProblem, UnholdablePose
 
 # Below this many samples a plain loop over pinocchio.rnea with the caller's data is cheaper
 # than building a ModelPool (about 30 us, i.e. about ten RNEA calls from Python).
@@ -185,9 +185,10 @@ def scaled_torques(tau, c, k_star) -> np.ndarray:
 
 
 def check_holdable(model: pin.Model, data: pin.Data, via_points, tau_lim,
-                   joint_names: Sequence[str] | None = None) -> np.ndarray:
-    """Gravity torques c(q_i) at the via-points, shape (n, N); raises InfeasibleProblem if
-    some via-point cannot be held at all, |c_j(q_i)| >= tau_lim_j.
+                   joint_names: Sequence[str] | None = None, rows=None) -> np.ndarray:
+    """Gravity torques c(q_i) at the via-points (those of ``rows``, 0-based, when given), shape
+    (n, N) (or (len(rows), N)); raises UnholdablePose if some via-point cannot be held at all,
+    |c_j(q_i)| >= tau_lim_j.
 
     The trajectory passes each via-point and eq. (54) gives tau' -> c as K* grows, so no
     time scaling helps there (section III.7; docs/ocqs-notes.md). The error names the first
@@ -196,18 +197,20 @@ def check_holdable(model: pin.Model, data: pin.Data, via_points, tau_lim,
     "joint1".."jointN") and the via-point both 0-based and in the report's 1-based numbering.
     """
     q = _samples(via_points, model.nq, "via_points")
-    c = gravity_torques(model, data, q)
+    index = np.arange(q.shape[0]) if rows is None else np.asarray(rows, int)
+    c = gravity_torques(model, data, q[index])
     L = _limit(tau_lim, c.shape[1])
     ratio = np.abs(c) / L
     bad = np.flatnonzero((ratio >= 1.0).any(axis=1))
     if bad.size:
-        i = int(bad[0])
-        j = int(np.argmax(ratio[i]))
+        j = int(np.argmax(ratio[int(bad[0])]))
+        i = int(index[int(bad[0])])
+        c_ij = c[int(bad[0]), j]
         others = int((ratio >= 1.0).sum()) - 1
         more = f" ({others} more joint/via-point pairs also fail)" if others else ""
-        raise InfeasibleProblem(
+        raise UnholdablePose(
             f"{_name(joint_names, j)} cannot hold via-point {i} (0-based; the report's via-point "
-            f"{i + 1}): its gravity torque {c[i, j]:.4g} N m reaches the torque limit {L[j]:.4g} N m, "
+            f"{i + 1}): its gravity torque {c_ij:.4g} N m reaches the torque limit {L[j]:.4g} N m, "
             f"and no time scaling can change gravity{more}", joint=j, via_point=i)
     return c
 

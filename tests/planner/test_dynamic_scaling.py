@@ -238,3 +238,47 @@ def test_second_robot_plans_random_via_points_end_to_end():
     p = plan_verified(Problem(via, lim, robot="ur5", dynamics=True, joint_names=list(ur5.joint_names)))
     assert len(p.verification.max_ratio["torque"]) == N
     assert p.total_time >= p.lower_bound
+
+
+# Three via-points whose middle pose (joint 1 at 2.5, joint 2 at -2.5, joint 3 at its lower
+# bound) needs 60.79 N m on joint 2: in unconstrained mode the arm never takes it (joint 3
+# leaves its bound only after joint 2 is there, joint 1 goes on at its own pace)
+UNTAKEN = np.array([[-2.5, -0.8573009, -np.pi / 4, -1.9198622, -1.7453293, -2.5],
+                    [2.5, -2.5, -np.pi / 4, -1.9198622, -1.7453293, -2.5],
+                    [-2.5, -2.5, 2.5, -1.9198622, -1.7453293, -2.5]])
+
+
+def untaken(mode, torque, **kw):
+    lim = Limits(np.deg2rad(VEL), np.deg2rad(ACC), np.deg2rad(JERK), PUMA.lower, PUMA.upper, np.asarray(torque, float))
+    return Problem(np.clip(UNTAKEN, PUMA.lower, PUMA.upper), lim, mode=mode, robot="puma600", dynamics=True, **kw)
+
+
+def test_in_unconstrained_mode_only_the_poses_the_arm_takes_must_hold_their_gravity():
+    from planner.dynamics import gravity_torques
+    from planner.robots import load_model
+
+    free = plan_verified(untaken("unconstrained", REPORT_TORQUE))
+    model = load_model("puma600")
+    tr = free.trajectory
+    path = np.abs(gravity_torques(model, model.createData(), tr.evaluate(tr.sample_times(1000.0), 0))).max(axis=0)
+    middle = abs(gravity_torques(model, model.createData(), untaken("constrained", REPORT_TORQUE).via_points[1])[0, 1])
+    assert middle > 1.5 * path[1]  # the middle pose needs more than any pose of the path
+    tq = REPORT_TORQUE.copy()
+    tq[1] = 1.2 * path[1]
+    p = plan_verified(untaken("unconstrained", tq))  # verified with the torque at 1 kHz
+    assert max(p.verification.max_ratio.torque) <= 1.0
+    with pytest.raises(InfeasibleProblem) as e:  # constrained: every joint is at via-point 1 at once
+        plan(untaken("constrained", tq))
+    assert e.value.via_point == 1 and e.value.joint == 1 and "cannot hold via-point 1" in str(e.value)
+
+
+def test_an_unholdable_last_via_point_is_not_blamed_on_a_moving_start():
+    # found by the random tests: three via-points, a moving start, the last row index equal
+    # to the last stretch's: the pose's gravity was reported as the end state's fault
+    tq = REPORT_TORQUE.copy()
+    tq[1] = 30.0
+    v0 = np.zeros(6)
+    v0[0] = 0.5
+    with pytest.raises(InfeasibleProblem) as e:
+        plan(untaken("constrained", tq, start_velocity=v0))
+    assert not isinstance(e.value, InvalidProblem) and e.value.via_point == 1 and "gravity" in str(e.value)
