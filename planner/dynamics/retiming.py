@@ -45,6 +45,11 @@ from ..trajectory import Trajectory
 POINTS = 1000  # uniform grid points on the path, besides every break of every joint
 MARGINS = (2e-3, 1e-2, 5e-2)  # the limits times (1 - margin), the next when the verifier refuses
 PASSES = 4  # passes of the tangent points (the jerk's and the damping's)
+# Intervals next to a moving start or end whose rows take the limits without the margin, the
+# next when the sets come out empty: a C1 plan often reaches its moving state with two joints
+# at their acceleration limits, and x = 1 there leaves the interval before it no room for a
+# margin (found by the adversarial review: 29 of 36 moving cases had no retimed candidate).
+WINDOWS = (1, 4, 16, 64)
 X_CAP = 1e4  # sd^2 at most: the path at most 100 x faster than its own timing
 X_FLOOR = 1e-6  # least tangent point
 BISECTIONS = 200  # enough to reach adjacent floats on [0, X_CAP]
@@ -311,26 +316,27 @@ class Path:
 
 
 def timing(path: Path, limits, margin: float, moving_start: bool, moving_end: bool, allowance: float = 0.0,
-           passes: int = PASSES):
+           window: int = 1, passes: int = PASSES):
     """The fastest x on the grid under ``limits`` (V, A, J, L) times (1 - margin), or None
     when a set comes out empty; the tangent points pass by pass. A moving start or end keeps
-    the plan's own state there (sd = 1): where that state is at a limit, its rows take the
-    limits themselves (times 1 + ``allowance``, within the verifier's rounding allowance), not
-    the margin."""
+    the plan's own state there (sd = 1): where that state is at a limit, the rows of the
+    ``window`` intervals next to it take the limits themselves (times 1 + ``allowance``,
+    within the verifier's rounding allowance), not the margin."""
     n = path.d.shape[0]
     xh = np.ones(n + 1)
     best, best_T = None, np.inf
     inner = [np.asarray(x, float) * (1.0 - margin) for x in limits]
     own = [np.asarray(x, float) * (1.0 + allowance) for x in limits]
+    near = np.zeros(n, bool)  # the intervals whose rows take the limits themselves
+    if moving_start:
+        near[:window] = True
+    if moving_end:
+        near[max(n - window, 0):] = True
     for _ in range(passes):
         GX, GU, H = path.rows(*inner, xh[:-1], xh[1:])
-        if moving_start or moving_end:
-            ends = path.rows(*own, xh[:-1], xh[1:])
-            half = GX.shape[1] // 2  # each interval's start rows, then its end rows
-            for which, i, cols in ((moving_start, 0, slice(0, half)), (moving_end, n - 1, slice(half, None))):
-                if which:
-                    for a, b in zip((GX, GU, H), ends):
-                        a[i, cols] = b[i, cols]
+        if near.any():
+            for a, b in zip((GX, GU, H), path.rows(*own, xh[:-1], xh[1:])):
+                a[near] = b[near]
         if not (np.isfinite(GX).all() and np.isfinite(GU).all() and np.isfinite(H).all()):
             return best
         lo_end, hi_end = (1.0, 1.0) if moving_end else (0.0, X_CAP)
@@ -432,8 +438,12 @@ def retimed(traj: Trajectory, problem, dyn, valid, verifier, points: int = POINT
     limit_rtol, jump_rtol = verifier
     pos_tol = position_tolerance(problem.via_points, excursion(problem))
     vel_tol = jump_rtol * V
+    windows = WINDOWS if moving_start or moving_end else WINDOWS[:1]
     for m in MARGINS:
-        x = timing(path, (V, A, J, L), m, moving_start, moving_end, 0.1 * limit_rtol)
+        for w in windows:  # the fewest intervals next to a moving state without the margin
+            x = timing(path, (V, A, J, L), m, moving_start, moving_end, 0.1 * limit_rtol, w)
+            if x is not None:
+                break
         if x is None:
             continue
         out = trajectory(path, x, pos_tol, vel_tol)

@@ -26,23 +26,19 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from planner import InfeasibleProblem, InvalidProblem, Limits, Problem
 from planner.dynamics import gravity_torques, retiming
 from planner.errors import InternalError
-from planner.robots import get_robot, load_model, puma_dh
+from planner.robots import get_robot, load_model
 from tests.helpers.plans import plan_verified
+from tests.planner.test_dynamic_scaling_random import ARMS as RANDOM_ARMS
+from tests.planner.test_dynamic_scaling_random import HYP
 
-HYP = dict(deadline=None, derandomize=True, database=None,
-           suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much])
-ARMS = {
-    "puma600": (np.deg2rad(puma_dh.TABLE2_VELOCITY_DEG), np.deg2rad(puma_dh.TABLE2_ACCELERATION_DEG),
-                np.deg2rad(puma_dh.TABLE2_JERK_DEG)),
-    "ur5": (np.full(6, 1.5), np.full(6, 3.0), np.full(6, 10.0)),
-    "panda": (np.full(7, 1.5), np.full(7, 3.0), np.full(7, 10.0)),
-}
+# the random torque tests' settings and arms, and the Panda
+ARMS = {**RANDOM_ARMS, "panda": (np.full(7, 1.5), np.full(7, 3.0), np.full(7, 10.0))}
 KINDS = ("long", "still", "decades", "tiny", "moving", "unconstrained", "repeated", "payload", "panda", "mixed")
 SLOWDOWN, SLOWDOWN_SLACK = 10.0, 5.0  # the retiming's planning time at most 10 x without it, plus 5 s
 
@@ -251,12 +247,13 @@ def test_retimed_plans_hypothesis(c):
 
 # --- the retiming with a moving end: its own state at the limits ---------------------------
 
-@pytest.mark.xfail(strict=True, reason="the retiming keeps sd = 1 at a moving end but holds the interval's other "
-                                       "end to the limits times (1 - margin): a C1 plan that arrives with two joints "
-                                       "at their acceleration limit (most) leaves that last interval empty")
-def test_a_plan_ending_in_motion_at_its_acceleration_limits_is_retimed():
-    prob = torque_bound(case(3, "moving"))
-    p = plan_verified(prob)
+@pytest.mark.parametrize("seed", [2, 3, 4, 6, 8])
+def test_a_plan_ending_in_motion_at_its_acceleration_limits_is_retimed(seed):
+    # a C1 plan often reaches its moving state with two joints at their acceleration limits:
+    # with x = 1 there, the interval before it had no room for the margin, and 29 of 36 moving
+    # cases had no retimed candidate; the intervals next to the state (retiming.WINDOWS) take
+    # the limits themselves
+    p = plan_verified(torque_bound(case(seed, "moving")))
     assert "retimed" in p.dynamics.candidates or "retimed unscaled" in p.dynamics.candidates
 
 
