@@ -429,7 +429,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     if len(via) < 2:
         raise InvalidProblem("all via-points are the same: there is no motion to plan", field="via_points")
     limits = (V, A, J)
-    built = _construct(problem, via, keep, index, limits, [])
+    built = _construct(problem, via, keep, index, limits, [], judge=user)
     lb_joint, lb_sync, lb = bounds_of(user)  # the user's limits (the planner's are never above them)
     lowering = problem.dynamics and problem.dynamics_method == "joint" and built.dynamics.iterations > 0
 
@@ -446,7 +446,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     # improve on the plan it started from (its torque is in its own program: a faster OCQS
     # start rarely changes its answer, and costs as much again).
     if lowering and (refined is None or refined.kept != "refined"):
-        lowered = _lowered_candidates(problem, via, keep, index, limits, built)
+        lowered = _lowered_candidates(problem, via, keep, index, limits, built, judge=user)
         if lowered is not built:
             built = lowered
             built.traj.via_times = built.traj.via_times[:, index]
@@ -454,7 +454,7 @@ def _plan(problem: Problem, work: Problem, t_start: float) -> Plan:
     # The retiming of the kept plan's path and of the unscaled plan's (method "joint", C1):
     # kept when faster and verified, under the same rule for the refinement.
     if lowering and problem.continuity == "C1" and (refined is None or refined.kept != "refined"):
-        retimed = _retimed_candidates(problem, index, built, unscaled)
+        retimed = _retimed_candidates(problem, index, built, unscaled, judge=user)
         if retimed is not built:
             built = retimed
             traj, refined = (built.traj, None) if not problem.refine else refined_from(built)
@@ -485,10 +485,14 @@ class _Built:
 
 
 def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: list[str],
-               lowered: bool = False) -> _Built:
+               lowered: bool = False, judge: Problem | None = None) -> _Built:
     """Sections III.1-III.6 (and III.7 with the dynamics) under the velocity, acceleration and
     jerk limits ``limits``: the joints' own, or ``lowered`` ones (:func:`_lowered_candidates`,
-    whose III.7 is the per-joint rule's alone)."""
+    whose III.7 is the per-joint rule's alone). The candidates of III.7 are judged against
+    ``judge`` (the user's problem; the planner's limits of ``problem`` are never above its
+    own, and lowered ones are no reason to refuse a plan within the user's: found, a UR5 joint
+    moving by a few ulps, its velocity limit lowered to 1.7e-10 rad/s and its rounding judged
+    by it, left no candidate of the per-joint method where the report's method planned)."""
     lim = problem.limits
     cont = CONTINUITY[problem.continuity]
     V, A, J = limits
@@ -574,7 +578,7 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
         passed = []  # the plans the verifier passed
 
         def valid(traj):
-            ok = _valid(traj, index, problem)
+            ok = _valid(traj, index, judge or problem)
             if ok:
                 passed.append(traj)
             return ok
@@ -601,7 +605,8 @@ LOWERED_EXPONENTS = (2.0, 1.0)
 LOWERED_MAX_SAMPLES = 60_000
 
 
-def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built) -> _Built:
+def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built,
+                        judge: Problem | None = None) -> _Built:
     """The fastest verified of ``built`` and the constructions under lowered limits, each
     with its own dynamic scaling (none above LOWERED_MAX_SAMPLES); the report names them all
     (``candidates``)."""
@@ -625,11 +630,12 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
         f = np.maximum(K ** -e, floor)
         name = f"lowered {e:g}"
         try:
-            cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, lowered=True)
+            cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, lowered=True,
+                              judge=judge)
         except InfeasibleProblem:  # a gravity the lowered plan's path cannot hold: the others remain
             continue
         times[name] = cand.traj.total_time
-        if cand.traj.total_time < best.traj.total_time and (cand.verified or _valid(cand.traj, index, problem)):
+        if cand.traj.total_time < best.traj.total_time and (cand.verified or _valid(cand.traj, index, judge or problem)):
             cand.dynamics.lowered_acceleration = f.tolist()
             best = cand
     best.dynamics.candidates = times
@@ -639,7 +645,8 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
     return best
 
 
-def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajectory | None) -> _Built:
+def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajectory | None,
+                        judge: Problem | None = None) -> _Built:
     """``built`` or, when faster and verified, the retiming of its path or of the unscaled
     plan's (planner.dynamics.retiming; C1 only: the retimed acceleration jumps at its grid
     points). The report names both (``candidates``: "retimed", "retimed unscaled")."""
@@ -652,7 +659,7 @@ def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajec
     if unscaled is not None:
         paths.append(("retimed unscaled", replace(unscaled, via_times=np.asarray(unscaled.via_times)[:, index])))
     for label, path in paths:
-        found = retiming.retimed(path, problem, dyn, lambda t: verify(t, problem).ok, (LIMIT_RTOL, JUMP_RTOL))
+        found = retiming.retimed(path, problem, dyn, lambda t: verify(t, judge or problem).ok, (LIMIT_RTOL, JUMP_RTOL))
         if found is None:
             continue
         rep.candidates[label] = found[0].total_time

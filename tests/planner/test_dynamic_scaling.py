@@ -282,3 +282,25 @@ def test_an_unholdable_last_via_point_is_not_blamed_on_a_moving_start():
     with pytest.raises(InfeasibleProblem) as e:
         plan(untaken("constrained", tq, start_velocity=v0))
     assert not isinstance(e.value, InvalidProblem) and e.value.via_point == 1 and "gravity" in str(e.value)
+
+
+def test_a_joint_moving_a_few_ulps_does_not_leave_the_per_joint_method_without_a_plan():
+    # found by the random tests: the UR5's shoulder lift moves by 4.4e-16 rad, so the planner
+    # works with its velocity limit lowered to 1.7e-10 rad/s (planner.units.representable);
+    # judged by that limit, the rounding of its pieces refused every candidate of the
+    # per-joint method, which raised where the report's method planned. The candidates are
+    # judged by the user's limits, as the plan is.
+    ur5 = get_robot("ur5")
+    lo, hi = np.maximum(ur5.lower, -2.5), np.minimum(ur5.upper, 2.5)
+    u = np.zeros((3, 6))
+    u[1, 0], u[1, 1] = 1.0, 1e-16
+    via = lo + u * (hi - lo)
+    assert 0 < np.ptp(via[:, 1]) < 1e-15
+    N = ur5.n_joints
+    tq = ur5.effort.copy()
+    tq[0] = 2.0
+    lim = Limits(np.full(N, 1.5), np.full(N, 3.0), np.full(N, 10.0), ur5.lower, ur5.upper, tq)
+    p = plan_verified(Problem(via, lim, robot="ur5", dynamics=True, joint_names=list(ur5.joint_names)))
+    report = plan_verified(Problem(via, replace(lim, torque=tq.copy()), robot="ur5", dynamics=True,
+                                   joint_names=list(ur5.joint_names), dynamics_method="report"))
+    assert p.total_time <= report.total_time and max(p.verification.max_ratio.torque) <= 1.0

@@ -110,7 +110,7 @@ def check(case, assume=assume):
         with patch.object(sys.modules["planner.plan"], "_retimed_candidates", lambda problem, index, built, unscaled: built):
             without = plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
         assert "retimed" not in without.dynamics.candidates
-        assert fast.total_time < without.total_time and d.candidates["retimed"] >= fast.total_time
+        assert fast.total_time < without.total_time and fast.total_time == d.candidates[d.kept]
         assert fast.total_time >= fast.lower_bound  # the kinematic bounds hold for a retimed plan too
     elif continuity == "C2":
         assert "retimed" not in d.candidates
