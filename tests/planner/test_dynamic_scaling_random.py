@@ -107,7 +107,8 @@ def check(case, assume=assume):
     assert max(fast.verification.max_ratio.torque) <= 1.0 + 1e-6
     if continuity == "C1" and d.kept.startswith("retimed"):  # never slower than without the retiming
         assert all(k == "retimed" for kinds in fast.trajectory.kinds for k in kinds)
-        with patch.object(sys.modules["planner.plan"], "_retimed_candidates", lambda problem, index, built, unscaled: built):
+        unchanged = lambda problem, index, built, unscaled, **kw: built  # noqa: E731
+        with patch.object(sys.modules["planner.plan"], "_retimed_candidates", unchanged):
             without = plan_verified(problem(info, via, vaj, continuity, mode, torque, start=start))
         assert "retimed" not in without.dynamics.candidates
         assert fast.total_time < without.total_time and fast.total_time == d.candidates[d.kept]

@@ -142,7 +142,7 @@ def planned(prob: Problem, retime: bool):
     module = sys.modules["planner.plan"]
     with pytest.MonkeyPatch.context() as mp:
         if not retime:
-            mp.setattr(module, "_retimed_candidates", lambda problem, index, built, unscaled: built)
+            mp.setattr(module, "_retimed_candidates", lambda problem, index, built, unscaled, **kw: built)
         t = time.perf_counter()
         try:
             out = plan_verified(prob)
