@@ -187,3 +187,22 @@ def test_a_plan_with_damping_is_retimed_within_its_friction():
     p = plan_verified(Problem(via, Limits(V, A, J, panda.lower, panda.upper, tq), robot="panda", dynamics=True,
                               joint_names=list(panda.joint_names)))
     assert "retimed" in p.dynamics.candidates and p.verification.max_ratio.torque[0] <= 1.0
+
+
+def test_a_refinement_that_did_not_improve_starts_again_from_the_retimed_plan(monkeypatch):
+    # the refinement runs first; where it keeps OCQS's plan, the lowered constructions follow
+    # and it starts again from theirs, and where it keeps that one too, the retiming and it
+    # starts from the retimed plan (1,000 pieces a joint): here the first two calls are made
+    # to keep the plan they start from
+    module = sys.modules["planner.plan"]
+    real, starts = module.refine_plan, []
+
+    def first_keeps_ocqs(problem, via, keep, index, ocqs, dyn, **kw):
+        starts.append(ocqs)
+        traj, rep = real(problem, via, keep, index, ocqs, dyn, **kw)
+        return (ocqs, replace(rep, kept="ocqs")) if len(starts) <= 2 else (traj, rep)
+
+    monkeypatch.setattr(module, "refine_plan", first_keeps_ocqs)
+    p = plan_verified(puma(1.0, refine=True))
+    assert len(starts) == 3 and all(k == "retimed" for kinds in starts[-1].kinds for k in kinds)
+    assert p.refine.kept == "refined" and p.total_time < p.dynamics.candidates["retimed"]
