@@ -485,7 +485,7 @@ class _Built:
 
 
 def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: list[str],
-               lowered: bool = False, judge: Problem | None = None) -> _Built:
+               judge: Problem, lowered: bool = False) -> _Built:
     """Sections III.1-III.6 (and III.7 with the dynamics) under the velocity, acceleration and
     jerk limits ``limits``: the joints' own, or ``lowered`` ones (:func:`_lowered_candidates`,
     whose III.7 is the per-joint rule's alone). The candidates of III.7 are judged against
@@ -578,7 +578,7 @@ def _construct(problem: Problem, via: np.ndarray, keep, index, limits, notes: li
         passed = []  # the plans the verifier passed
 
         def valid(traj):
-            ok = _valid(traj, index, judge or problem)
+            ok = _valid(traj, index, judge)
             if ok:
                 passed.append(traj)
             return ok
@@ -606,7 +606,7 @@ LOWERED_MAX_SAMPLES = 60_000
 
 
 def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, built: _Built,
-                        judge: Problem | None = None) -> _Built:
+                        judge: Problem) -> _Built:
     """The fastest verified of ``built`` and the constructions under lowered limits, each
     with its own dynamic scaling (none above LOWERED_MAX_SAMPLES); the report names them all
     (``candidates``)."""
@@ -630,12 +630,12 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
         f = np.maximum(K ** -e, floor)
         name = f"lowered {e:g}"
         try:
-            cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, lowered=True,
-                              judge=judge)
+            cand = _construct(problem, via, keep, index, (V, A * f, J * f ** 1.5), built.notes, judge=judge,
+                              lowered=True)
         except InfeasibleProblem:  # a gravity the lowered plan's path cannot hold: the others remain
             continue
         times[name] = cand.traj.total_time
-        if cand.traj.total_time < best.traj.total_time and (cand.verified or _valid(cand.traj, index, judge or problem)):
+        if cand.traj.total_time < best.traj.total_time and (cand.verified or _valid(cand.traj, index, judge)):
             cand.dynamics.lowered_acceleration = f.tolist()
             best = cand
     best.dynamics.candidates = times
@@ -646,7 +646,7 @@ def _lowered_candidates(problem: Problem, via: np.ndarray, keep, index, limits, 
 
 
 def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajectory | None,
-                        judge: Problem | None = None) -> _Built:
+                        judge: Problem) -> _Built:
     """``built`` or, when faster and verified, the retiming of its path or of the unscaled
     plan's (planner.dynamics.retiming; C1 only: the retimed acceleration jumps at its grid
     points). The report names both (``candidates``: "retimed", "retimed unscaled")."""
@@ -658,21 +658,24 @@ def _retimed_candidates(problem: Problem, index, built: _Built, unscaled: Trajec
     paths = [("retimed", built.traj)]
     if unscaled is not None:
         paths.append(("retimed unscaled", replace(unscaled, via_times=np.asarray(unscaled.via_times)[:, index])))
+    checks = {}  # the verifier's word on each plan it was asked about (its torque ratios)
+
+    def valid(t):
+        checks[id(t)] = check = verify(t, judge)
+        return check.ok
+
     for label, path in paths:
-        found = retiming.retimed(path, problem, dyn, lambda t: verify(t, judge or problem).ok, (LIMIT_RTOL, JUMP_RTOL))
+        found = retiming.retimed(path, problem, dyn, valid, (LIMIT_RTOL, JUMP_RTOL))
         if found is None:
             continue
         rep.candidates[label] = found[0].total_time
         if found[0].total_time < best_time:
             best, best_time, margin, name = found[0], found[0].total_time, found[1], label
+            ratios = list(checks[id(best)].max_ratio.torque)
     if best is None:
         built.dynamics = rep
         return built
-    from .dynamics.scaling import _ratios
-
-    _, tau = dyn.profile(best, problem.torque_rate)
-    rep.kept, rep.final_time, rep.retiming_margin = name, best.total_time, margin
-    rep.max_ratio = _ratios(tau, problem.limits.torque)
+    rep.kept, rep.final_time, rep.retiming_margin, rep.max_ratio = name, best.total_time, margin, ratios
     return replace(built, traj=best, dynamics=rep, verified=True)
 
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .. import poly
 from ..compiled import njit
 from ..tolerances import excursion, position_tolerance
 from ..trajectory import Trajectory
@@ -230,19 +231,15 @@ def path_derivatives(traj: Trajectory, s: np.ndarray) -> tuple[np.ndarray, np.nd
     for j in range(N):
         b, c = np.asarray(traj.breaks[j], float), np.asarray(traj.coeffs[j], float)
         p = np.clip(np.searchsorted(b, mid, side="right") - 1, 0, len(c) - 1)
-        c0, c1, c2, c3 = c[p, 0], c[p, 1], c[p, 2], c[p, 3]
         for out, at in ((start, s[:-1]), (end, s[1:])):
-            h = at - b[p]
-            out[0, :, j] = c0 + h * (c1 + h * (c2 + h * c3))
-            out[1, :, j] = c1 + h * (2.0 * c2 + 3.0 * h * c3)
-            out[2, :, j] = 2.0 * c2 + 6.0 * h * c3
-            out[3, :, j] = 6.0 * c3
+            for k in range(4):
+                out[k, :, j] = poly.derivative(c[p], at - b[p], k)
     return start, end
 
 
 def torque_terms(dyn, D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """a = M(q) q', b = rnea(q, q', q'') - g(q) and c = g(q) at the points of D (4, n, N),
-    without the friction (its own terms, :func:`_rows`)."""
+    without the friction (its own terms, :meth:`Path.rows`)."""
     from .torque import friction_torques  # Pinocchio: only with the dynamics
 
     q, q1, q2 = D[0], D[1], D[2]
@@ -272,7 +269,7 @@ class Path:
 
     def rows(self, V, A, J, L, xh_start, xh_end):
         """The rows gx x_i + gu u_i <= h of every interval, (n, R) each, with the limits given
-        (the margin applied) and the tangent points at both ends."""
+        per interval, (n, N) (the margin applied), and the tangent points at both ends."""
         n, N = self.d.shape[0], self.start.shape[2]
         GX, GU, H = [], [], []
         for D, (a, b, c), xh, end in ((self.start, self.tau_start, xh_start, False),
@@ -325,18 +322,15 @@ def timing(path: Path, limits, margin: float, moving_start: bool, moving_end: bo
     n = path.d.shape[0]
     xh = np.ones(n + 1)
     best, best_T = None, np.inf
-    inner = [np.asarray(x, float) * (1.0 - margin) for x in limits]
-    own = [np.asarray(x, float) * (1.0 + allowance) for x in limits]
-    near = np.zeros(n, bool)  # the intervals whose rows take the limits themselves
+    near = np.zeros((n, 1), bool)  # the intervals whose rows take the limits themselves
     if moving_start:
         near[:window] = True
     if moving_end:
         near[max(n - window, 0):] = True
+    # per interval (n, N): the limits times (1 - margin), or near a moving state themselves
+    per = [np.where(near, x * (1.0 + allowance), x * (1.0 - margin)) for x in (np.asarray(y, float) for y in limits)]
     for _ in range(passes):
-        GX, GU, H = path.rows(*inner, xh[:-1], xh[1:])
-        if near.any():
-            for a, b in zip((GX, GU, H), path.rows(*own, xh[:-1], xh[1:])):
-                a[near] = b[near]
+        GX, GU, H = path.rows(*per, xh[:-1], xh[1:])
         if not (np.isfinite(GX).all() and np.isfinite(GU).all() and np.isfinite(H).all()):
             return best
         lo_end, hi_end = (1.0, 1.0) if moving_end else (0.0, X_CAP)
@@ -431,7 +425,7 @@ def retimed(traj: Trajectory, problem, dyn, valid, verifier, points: int = POINT
     V, A, J = (np.asarray(x, float) for x in (lim.velocity, lim.acceleration, lim.jerk))
     L = np.asarray(lim.torque, float)
     path = Path(traj, dyn, points)
-    if path.d.size == 0 or not np.all(path.d > 0.0):
+    if path.d.size == 0:
         return None
     moving_start, moving_end = (v is not None and bool(np.any(np.asarray(v, float) != 0.0))
                                 for v in (problem.start_velocity, problem.end_velocity))

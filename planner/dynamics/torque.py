@@ -203,9 +203,9 @@ def check_holdable(model: pin.Model, data: pin.Data, via_points, tau_lim,
     ratio = np.abs(c) / L
     bad = np.flatnonzero((ratio >= 1.0).any(axis=1))
     if bad.size:
-        j = int(np.argmax(ratio[int(bad[0])]))
-        i = int(index[int(bad[0])])
-        c_ij = c[int(bad[0]), j]
+        k = int(bad[0])
+        i, j = int(index[k]), int(np.argmax(ratio[k]))
+        c_ij = c[k, j]
         others = int((ratio >= 1.0).sum()) - 1
         more = f" ({others} more joint/via-point pairs also fail)" if others else ""
         raise UnholdablePose(
