@@ -309,4 +309,5 @@ def test_summary_says_which_plan_iii7_kept_and_a_retimings_margin():
     assert f"| III.7 kept | retimed (limits x {1 - dyn['retiming_margin']:g} between its grid points) |" in md
     body["limits"]["torque"][0] = 97.6  # Table 2: the torque holds, nothing is slowed
     response = plan_request(PlanRequest.model_validate(body)).model_dump(mode="json")
+    assert response["report"]["checks"]["ok"]
     assert "between its grid points" not in load_plan(response, body).summary_markdown()
